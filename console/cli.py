@@ -1,0 +1,50 @@
+"""Command line entry point ``snake-console`` (DESIGN §9).
+
+Each subcommand lives in its own module with ``add_arguments(parser)`` and ``main(args)``;
+the module is imported only when its command runs, so ``snake-console --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import sys
+
+COMMANDS: dict[str, tuple[str, str]] = {
+    "rollout": ("console.commands.rollout", "ideal kinematic rollout of the controller (headless)"),
+    "run": ("console.commands.run", "headless simulated run with sensors, autopilot and recording"),
+    "slam": ("console.commands.slam", "run the SLAM on a recorded laser log"),
+    "experiments": ("console.commands.experiments", "the paper's experiment matrix"),
+    "demo": ("console.commands.demo", "the operator console on a simulated field"),
+    "serve": ("console.commands.serve", "the operator console on the real robot"),
+    "emulate": ("console.commands.emulate", "serial device emulators on pseudo-terminals"),
+    "replay": ("console.commands.replay", "the console on a recording"),
+    "plot": ("console.commands.plot", "the paper's figures from a recording"),
+}
+
+
+def _available() -> dict[str, tuple[str, str]]:
+    return {name: spec for name, spec in COMMANDS.items()
+            if importlib.util.find_spec(spec[0]) is not None}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="snake-console",
+        description="Semi-autonomous whole-body collision avoidance for a wheeled snake robot.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, (module, help_text) in _available().items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        p.set_defaults(_module=module)
+        importlib.import_module(module).add_arguments(p)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return int(importlib.import_module(args._module).main(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,75 @@
+"""Joint law (paper eq. 3) and joint limits.
+
+.. math::
+
+    u = \\tilde B_σ^\\dagger \\tilde A_σ \\dot w_d + (I - \\tilde B_σ^\\dagger \\tilde B_σ)\\, α η \\quad (3)
+
+B̃_σ stacks rows of the square lower-triangular B (diagonal −l), so it has full row rank and
+B̃⁺ = B̃ᵀ(B̃B̃ᵀ)⁻¹. In the batched form a lifted link's row of B is zero; adding 1 on the
+diagonal of B B ᵀ for those rows keeps the solve regular and leaves the result unchanged:
+
+    u = α η + Bᵀ G⁻¹ (A ẇ_d − α B η),  G = B Bᵀ + diag(lifted).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .status import Status
+
+
+def joint_velocity(A: np.ndarray, B: np.ndarray, grounded: np.ndarray, w_dot_d: np.ndarray,
+                   eta: np.ndarray, alpha: float) -> np.ndarray:
+    """u (..., n−1) (rad/s) of eq. (3) for rows A (..., n−1, 3), B (..., n−1, n−1) of all
+    wheeled links, masked by ``grounded`` (..., n−1); ẇ_d (..., 3), η (..., n−1)."""
+    g = grounded.astype(float)
+    Bm = B * g[..., None]
+    Am = A * g[..., None]
+    G = Bm @ np.swapaxes(Bm, -1, -2) + np.eye(B.shape[-1]) * (1.0 - g)[..., None, :]
+    rhs = np.einsum("...ij,...j->...i", Am, w_dot_d) - alpha * np.einsum("...ij,...j->...i", Bm, eta)
+    y = np.linalg.solve(G, rhs[..., None])[..., 0]
+    return alpha * eta + np.einsum("...ji,...j->...i", Bm, y)
+
+
+def joint_velocity_pinv(A_tilde: np.ndarray, B_tilde: np.ndarray, w_dot_d: np.ndarray,
+                        eta: np.ndarray, alpha: float) -> np.ndarray:
+    """Reference form of eq. (3) with an explicit pseudo-inverse, for one mode (tests)."""
+    B_pinv = np.linalg.pinv(B_tilde)
+    N = np.eye(B_tilde.shape[1]) - B_pinv @ B_tilde
+    return B_pinv @ A_tilde @ w_dot_d + N @ (alpha * eta)
+
+
+def apply_limits(u: np.ndarray, phi: np.ndarray, dt: float, yaw_limit: float,
+                 yaw_speed_limit: float) -> tuple[np.ndarray, Status, list[int]]:
+    """Clamp the joint command, scaling the whole vector so the wheels' constraints still hold.
+
+    Per-joint clipping would break Ã ẇ = B̃ u (the grounded wheels would slip); a common
+    scale s ∈ [0, 1] keeps the shape of the motion and slows it. Returns (u·s, status,
+    joints that set the limit, numbered 1..n−1).
+
+    Parameters
+    ----------
+    u : (n−1,) commanded yaw velocities (rad/s)
+    phi : (n−1,) current yaw angles (rad)
+    dt : control period (s) over which the angle limit must hold
+    yaw_limit : |φ_i| limit (rad); yaw_speed_limit : |u_i| limit (rad/s)
+    """
+    if not np.all(np.isfinite(u)):
+        return np.zeros_like(u), Status.BAD_INPUT, []
+    scale, status, joints = 1.0, Status.OK, []
+    peak = np.max(np.abs(u)) if len(u) else 0.0
+    if peak > yaw_speed_limit:
+        scale = yaw_speed_limit / peak
+        status = Status.JOINT_SPEED_LIMIT
+        joints = [int(i) + 1 for i in np.flatnonzero(np.abs(u) >= peak * (1 - 1e-12))]
+    # Room left before each joint reaches its limit, in the direction it is moving.
+    room = np.where(u > 0, yaw_limit - phi, yaw_limit + phi)
+    room = np.maximum(room, 0.0)
+    step = np.abs(u) * scale * dt
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(step > room, room / step, 1.0)
+    if np.any(ratio < 1.0):
+        k = int(np.argmin(ratio))
+        scale *= float(ratio[k])
+        status, joints = Status.JOINT_ANGLE_LIMIT, [k + 1]
+    return u * scale, status, joints

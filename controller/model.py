@@ -1,0 +1,124 @@
+"""Hybrid kinematic model of the wheeled snake (paper eq. 1, DESIGN §2).
+
+For a grounded link i (2 ≤ i ≤ n) the passive wheels do not slip sideways,
+n_i · ṗ_i = 0, which gives one row a_i ẇ = b_i u with
+
+.. math::
+
+    a_i = [-\\sin θ_i,\\; \\cos θ_i,\\; l + l\\cos(θ_i-θ_1) + 2l\\sum_{j=2}^{i-1}\\cos(θ_i-θ_j)]
+
+    b_{i,k} = -\\Big(l + 2l\\sum_{j=k+1}^{i-1}\\cos(θ_i-θ_j)\\Big),\\; k ≤ i-1;\\quad 0,\\; k ≥ i.
+
+Ã_σ, B̃_σ stack the rows of the grounded links of mode σ in link order (eq. 1). Link 1
+rests on a ball caster and contributes no row.
+
+The batched functions return the rows of *all* wheeled links (links 2..n) together with a
+``grounded`` mask; a lifted link's row is multiplied by zero. Zero rows change neither
+ÃᵀÃ nor the pseudo-inverse solution, so every candidate mode has the same array shape.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+import numpy as np
+
+from .kinematics import link_angles
+from .robot import RobotParams
+
+
+def _link_weights(n: int, l: float) -> np.ndarray:
+    """W_j: l for j = 1 and 2l for j ≥ 2, shape (n,) (m): the lever of link j in p_i."""
+    w = np.full(n, 2.0 * l)
+    w[0] = l
+    return w
+
+
+def constraint_rows(theta: np.ndarray, l: float) -> tuple[np.ndarray, np.ndarray]:
+    """Rows a_i, b_i of every wheeled link i = 2..n (eq. 1).
+
+    Parameters
+    ----------
+    theta : (..., n) absolute link angles (rad)
+    l : half link length (m)
+
+    Returns
+    -------
+    A : (..., n−1, 3), row i−2 is a_i
+    B : (..., n−1, n−1), row i−2 is b_i, column k−1 is joint k
+    """
+    n = theta.shape[-1]
+    C = np.cos(theta[..., :, None] - theta[..., None, :])  # C[I, J] = cos(θ_I − θ_J)
+    strict = np.tril(np.ones((n, n), dtype=bool), k=-1)  # J < I
+    L = np.where(strict, C, 0.0)
+    # S[I, K] = Σ_{J=K+1}^{I−1} C[I, J]: reverse cumulative sum along J, shifted by one.
+    rev = np.cumsum(L[..., ::-1], axis=-1)[..., ::-1]  # Σ_{J ≥ K} L[I, J]
+    S = np.concatenate([rev[..., :, 1:], np.zeros(rev.shape[:-1] + (1,))], axis=-1)
+    B_full = -(l + 2.0 * l * S)  # (..., n, n), valid for K ≤ I−1
+    B_full = np.where(strict, B_full, 0.0)
+    B = B_full[..., 1:, : n - 1]
+    c = -B_full[..., 1:, 0] + l * C[..., 1:, 0]  # third entry of a_i
+    A = np.stack([-np.sin(theta[..., 1:]), np.cos(theta[..., 1:]), c], axis=-1)
+    return A, B
+
+
+def constraint_row_gradients(theta: np.ndarray, l: float) -> np.ndarray:
+    """∂a_i/∂φ_k for every wheeled link, shape (..., n−1, 3, n−1) (w held fixed).
+
+    ∂θ_i/∂φ_k = 1 for i ≥ k+1, so for k ≤ i−1:
+    ∂a_i/∂φ_k = [−cos θ_i, −sin θ_i, −Σ_{j≤k} W_j sin(θ_i − θ_j)], W_1 = l, W_j = 2l.
+    """
+    n = theta.shape[-1]
+    Sn = np.sin(theta[..., :, None] - theta[..., None, :])  # Sn[I, J]
+    T = np.cumsum(Sn * _link_weights(n, l), axis=-1)  # T[I, K] = Σ_{J≤K} W_J Sn[I, J]
+    strict = np.tril(np.ones((n, n), dtype=bool), k=-1)[1:, : n - 1]  # K ≤ I−1, rows I ≥ 1
+    dA = np.zeros(theta.shape[:-1] + (n - 1, 3, n - 1))
+    dA[..., 0, :] = np.where(strict, -np.cos(theta[..., 1:, None]), 0.0)
+    dA[..., 1, :] = np.where(strict, -np.sin(theta[..., 1:, None]), 0.0)
+    dA[..., 2, :] = np.where(strict, -T[..., 1:, : n - 1], 0.0)
+    return dA
+
+
+def grounded_mask(modes: Iterable[frozenset[int]], n: int) -> np.ndarray:
+    """Boolean (M, n−1) mask: entry [m, i−2] is True when link i is grounded in mode m."""
+    modes = list(modes)
+    mask = np.ones((len(modes), n - 1), dtype=bool)
+    for m, lifted in enumerate(modes):
+        for i in lifted:
+            if not 2 <= i <= n:
+                raise ValueError(f"lifted link {i} is not a wheeled link (2..{n})")
+            mask[m, i - 2] = False
+    return mask
+
+
+def constraint_matrices(q: np.ndarray, lifted: Iterable[int],
+                        robot: RobotParams) -> tuple[np.ndarray, np.ndarray]:
+    """Ã_σ (m×3) and B̃_σ (m×(n−1)) of eq. (1) for configuration q and the lifted links.
+
+    Rows are those of the grounded links in link order. ``robot`` needs ``n`` and ``l``.
+    """
+    q = np.asarray(q, dtype=float)
+    if q.shape != (robot.n + 2,):
+        raise ValueError(f"q must have shape ({robot.n + 2},), got {q.shape}")
+    A, B = constraint_rows(link_angles(q), robot.l)
+    keep = grounded_mask([frozenset(lifted)], robot.n)[0]
+    return A[keep], B[keep]
+
+
+def head_velocity_from_joints(A: np.ndarray, B: np.ndarray, grounded: np.ndarray,
+                              u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """True head velocity ẇ that the grounded wheels impose for joint velocities u (eq. 1).
+
+    Solves Ã ẇ = B̃ u in the least-squares sense: exact when the command is consistent (as
+    eq. 3 makes it), and otherwise the wheels must slip sideways. Returns ẇ (3,) and the
+    side-slip velocity of each wheeled link 2..n (n−1,) (m/s), zero for lifted links.
+
+    Parameters
+    ----------
+    A, B : rows of all wheeled links from :func:`constraint_rows` (one configuration)
+    grounded : (n−1,) bool mask; u : (n−1,) yaw joint velocities (rad/s)
+    """
+    Ag, rhs = A[grounded], (B @ u)[grounded]
+    w_dot, *_ = np.linalg.lstsq(Ag, rhs, rcond=None)
+    slip = np.where(grounded, A @ w_dot - B @ u, 0.0)
+    return w_dot, slip

@@ -1,0 +1,44 @@
+"""Status of one controller step (MoveIt Servo style): an enum with a message for the operator."""
+
+from __future__ import annotations
+
+from enum import Enum
+
+
+class Status(str, Enum):
+    """Why the robot moves the way it does this tick. The value is what recordings carry."""
+
+    OK = "ok"
+    IDLE = "idle"
+    SINGULAR = "singular"
+    JOINT_SPEED_LIMIT = "joint_speed_limit"
+    JOINT_ANGLE_LIMIT = "joint_angle_limit"
+    NO_FEASIBLE_MODE = "no_feasible_mode"
+    STALE_COMMAND = "stale_command"
+    E_STOP = "e_stop"
+    BAD_INPUT = "bad_input"
+    BACKEND_FAULT = "backend_fault"
+
+    @property
+    def message(self) -> str:
+        return MESSAGES[self]
+
+    @property
+    def halts(self) -> bool:
+        """True when this status means the joints were commanded to stop."""
+        return self in (Status.E_STOP, Status.STALE_COMMAND, Status.BAD_INPUT,
+                        Status.BACKEND_FAULT, Status.IDLE)
+
+
+MESSAGES = {
+    Status.OK: "tracking the commanded head velocity",
+    Status.IDLE: "no command: holding still",
+    Status.SINGULAR: "body shape near singular (det(ÃᵀÃ) below threshold): head velocity not tracked exactly",
+    Status.JOINT_SPEED_LIMIT: "joint speed limit: the whole command was scaled down",
+    Status.JOINT_ANGLE_LIMIT: "joint angle limit: the command was scaled to keep every joint inside its range",
+    Status.NO_FEASIBLE_MODE: "no candidate mode is statically stable and non-singular: kept the current mode",
+    Status.STALE_COMMAND: "operator command is stale (> 0.25 s) or the control socket closed: stopped",
+    Status.E_STOP: "E-stop latched: stopped until the operator clears it",
+    Status.BAD_INPUT: "invalid sensor or state data (NaN/inf): stopped",
+    Status.BACKEND_FAULT: "backend fault: stopped",
+}
