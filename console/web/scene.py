@@ -1,0 +1,416 @@
+"""The viser 3D scene of the console (DESIGN §10), built once and updated through handles.
+
+Frames: everything is in the ``map`` frame (z up, robot in the plane z = 0); viser's world
+frame is the map frame. Scene tree::
+
+    /map/grid                 floor grid over the field bounds
+    /map/occupancy            SLAM occupancy grid as an image (re-sent when its version changes)
+    /field/path, /field/goal  the field's head path and goal disc
+    /field/obstacles/<k>      the field's obstacles (polygon outlines, segments, circles, boxes)
+    /snake/link_<i>           link i, a box 2l × body_width (magenta when lifted), i = 1..n
+    /snake/link_<i>/wheel_l|r wheels of links 2..n; link 1 has a ball caster
+    /snake/cmd                commanded head velocity (arrow along −e_1, length v_t · 2 s)
+    /obstacles/points         fused obstacle points, coloured by source (link sensors, map)
+    /scan/points              the latest laser scan
+    /trail/estimate, /trail/true   head trails (estimated; true pose in the simulator)
+
+:class:`SnakeScene` owns the handles and turns one ``ControlLoop.snapshot()`` into handle
+updates (:meth:`SnakeScene.update`); :class:`SceneUpdater` calls it from its own thread at a
+fixed rate. Big arrays (map, points) are sent only when they change.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from controller.kinematics import link_angles, link_centers
+from controller.robot import RobotParams
+
+log = logging.getLogger(__name__)
+
+LINK_COLOR = (70, 110, 160)
+HEAD_COLOR = (230, 140, 30)
+LIFTED_COLOR = (230, 0, 200)  # magenta, as in the paper's figures
+WHEEL_COLOR = (30, 30, 30)
+SOURCE_COLORS = {1: (255, 120, 0), 2: (0, 150, 255)}  # link sensors, map (paper Fig. 18)
+OTHER_SOURCE_COLOR = (120, 120, 120)
+LINK_HEIGHT = 0.03
+WHEEL_RADIUS = 0.02
+WHEEL_WIDTH = 0.012
+
+
+def _yaw_wxyz(theta: float) -> tuple[float, float, float, float]:
+    """Quaternion (w, x, y, z) of a rotation by ``theta`` about map z."""
+    return (math.cos(theta / 2), 0.0, 0.0, math.sin(theta / 2))
+
+
+_WHEEL_WXYZ = (math.cos(-math.pi / 4), math.sin(-math.pi / 4), 0.0, 0.0)  # cylinder z -> link y
+
+
+def moving_position(center: list[float], motion: dict[str, Any] | None, t: float) -> np.ndarray:
+    """Position (2,) at time ``t`` (s) of an obstacle with DESIGN §7 ``motion``."""
+    c = np.asarray(center, dtype=float)
+    if not motion:
+        return c
+    pts = [c] + [np.asarray(p, dtype=float) for p in motion.get("waypoints", [])]
+    if motion.get("loop"):
+        pts.append(c)
+    if len(pts) < 2:
+        return c
+    seg = [float(np.linalg.norm(b - a)) for a, b in zip(pts[:-1], pts[1:], strict=True)]
+    total = sum(seg)
+    if total <= 0:
+        return c
+    s = max(0.0, float(motion.get("speed", 0.0)) * t)
+    s = s % total if motion.get("loop") else min(s, total)
+    for a, b, ln in zip(pts[:-1], pts[1:], seg, strict=True):
+        if s <= ln and ln > 0:
+            return a + (b - a) * (s / ln)
+        s -= ln
+    return pts[-1]
+
+
+class SnakeScene:
+    """viser scene nodes for one robot; call :meth:`update` with loop snapshots.
+
+    Parameters
+    ----------
+    server : a ``viser.ViserServer`` (its ``scene`` API is used)
+    robot : robot geometry (n, l, body_width, tread, lift_angle)
+    trail_length : head positions kept per trail
+    """
+
+    def __init__(self, server: Any, robot: RobotParams, trail_length: int = 2000) -> None:
+        self.server = server
+        self.scene = server.scene
+        self.robot = robot
+        self._handles: dict[str, Any] = {}
+        self._map_version: int | None = None
+        self._map_shape: tuple[int, ...] | None = None
+        self._obstacle_key: tuple[np.ndarray, np.ndarray] | None = None
+        self._scan_key: int | None = None
+        self._field_key: str | None = None
+        self._field_id: int | None = None
+        self._moving: list[tuple[Any, dict[str, Any]]] = []
+        self._trail = {"estimate": deque(maxlen=trail_length),
+                       "true": deque(maxlen=trail_length)}
+        self._trail_sent = 0.0
+        self._lifted: frozenset[int] | None = None
+        self._build_robot()
+
+    # -- nodes -----------------------------------------------------------------------------
+    def _add(self, name: str, handle: Any) -> Any:
+        self._handles[name] = handle
+        return handle
+
+    def node_names(self) -> list[str]:
+        """Names of the scene nodes this scene created, sorted."""
+        return sorted(self._handles)
+
+    def _build_robot(self) -> None:
+        r, sc = self.robot, self.scene
+        self._add("/map/grid", sc.add_grid("/map/grid", width=4.0, height=4.0, cell_size=0.1,
+                                           section_size=1.0, position=(0.0, 0.0, -0.002)))
+        self.links = []
+        self.wheels = []
+        for i in range(1, r.n + 1):
+            name = f"/snake/link_{i}"
+            box = self._add(name, sc.add_box(
+                name, color=HEAD_COLOR if i == 1 else LINK_COLOR,
+                dimensions=(2 * r.l * 0.96, r.body_width, LINK_HEIGHT),
+                position=(0.0, 0.0, WHEEL_RADIUS), cast_shadow=False, receive_shadow=False))
+            self.links.append(box)
+            if i == 1:
+                self._add(f"{name}/caster", sc.add_icosphere(
+                    f"{name}/caster", radius=0.01, color=WHEEL_COLOR,
+                    position=(0.0, 0.0, 0.01 - WHEEL_RADIUS)))
+                continue
+            for side, sign in (("l", 1.0), ("r", -1.0)):
+                wname = f"{name}/wheel_{side}"
+                self.wheels.append(self._add(wname, sc.add_cylinder(
+                    wname, radius=WHEEL_RADIUS, height=WHEEL_WIDTH, color=WHEEL_COLOR,
+                    wxyz=_WHEEL_WXYZ, position=(0.0, sign * r.b, 0.0), cast_shadow=False,
+                    receive_shadow=False)))
+        self.cmd_arrow = self._add("/snake/cmd", sc.add_arrows(
+            "/snake/cmd", points=np.array([[[0, 0, 0], [0, 0, 1e-3]]], dtype=np.float32),
+            colors=(0, 200, 60), shaft_radius=0.006, head_radius=0.014, head_length=0.03,
+            visible=False))
+
+    # -- update ----------------------------------------------------------------------------
+    def update(self, snap: dict[str, Any]) -> None:
+        """Apply one loop snapshot to the scene (called from the updater thread)."""
+        with self.server.atomic():
+            self._update_robot(snap)
+            self._update_field(snap.get("field"), float(snap.get("t") or 0.0))
+            self._update_map(snap.get("map"))
+            self._update_obstacles(snap.get("obstacles"), snap.get("obstacle_sources"))
+            self._update_scan(snap.get("scan_points"))
+            self._update_trails(snap)
+
+    def _update_robot(self, snap: dict[str, Any]) -> None:
+        q = np.asarray(snap.get("q") or [], dtype=float)
+        r = self.robot
+        if q.shape != (r.n + 2,) or not np.all(np.isfinite(q)):
+            return
+        theta = link_angles(q)
+        p = link_centers(q, r.l, theta)
+        lifted = frozenset(int(i) for i in (snap.get("lifted") or []))
+        lift_z = max(r.l * math.sin(r.lift_angle), 0.01)
+        for i, box in enumerate(self.links, start=1):
+            z = WHEEL_RADIUS + (lift_z if i in lifted else 0.0)
+            box.position = (float(p[i - 1, 0]), float(p[i - 1, 1]), z)
+            box.wxyz = _yaw_wxyz(float(theta[i - 1]))
+        if lifted != self._lifted:
+            for i, box in enumerate(self.links, start=1):
+                box.color = LIFTED_COLOR if i in lifted else (HEAD_COLOR if i == 1 else LINK_COLOR)
+            self._lifted = lifted
+        cmd = snap.get("cmd") or [0.0, 0.0]
+        v_t = float(cmd[0]) if cmd and cmd[0] is not None else 0.0
+        if v_t > 1e-6:
+            e1 = np.array([math.cos(theta[0]), math.sin(theta[0])])
+            start = np.array([p[0, 0], p[0, 1], WHEEL_RADIUS + LINK_HEIGHT])
+            tip = start + np.append(-e1 * (2.0 * v_t + 0.02), 0.0)
+            self.cmd_arrow.points = np.array([[start, tip]], dtype=np.float32)
+            self.cmd_arrow.visible = True
+        elif self.cmd_arrow.visible:
+            self.cmd_arrow.visible = False
+
+    def _update_field(self, field: dict[str, Any] | None, t: float) -> None:
+        if field is not None and id(field) != self._field_id:
+            self._field_id = id(field)
+            key = json.dumps(field, sort_keys=True, default=str)
+            if key != self._field_key:
+                self._field_key = key
+                self._build_field(field)
+        for handle, ob in self._moving:
+            xy = moving_position(ob["center"], ob.get("motion"), t)
+            handle.position = (float(xy[0]), float(xy[1]), handle.position[2])
+
+    def _build_field(self, field: dict[str, Any]) -> None:
+        for name in [n for n in self._handles if n.startswith("/field/")]:
+            self._handles.pop(name).remove()
+        self._moving = []
+        sc = self.scene
+        bounds = field.get("bounds")
+        if bounds and len(bounds) == 4:
+            x0, y0, x1, y1 = (float(b) for b in bounds)
+            grid = self._handles["/map/grid"]
+            grid.remove()
+            self._add("/map/grid", sc.add_grid(
+                "/map/grid", width=x1 - x0, height=y1 - y0, cell_size=0.1, section_size=1.0,
+                position=((x0 + x1) / 2, (y0 + y1) / 2, -0.002)))
+        path = np.asarray(field.get("path") or [], dtype=float).reshape(-1, 2)
+        if len(path) >= 2:
+            pts = np.concatenate([path, np.full((len(path), 1), 0.003)], axis=1)
+            segs = np.stack([pts[:-1], pts[1:]], axis=1).astype(np.float32)
+            self._add("/field/path", sc.add_line_segments(
+                "/field/path", points=segs, colors=(40, 170, 40), thickness=0.008))
+        goal = field.get("goal")
+        if goal:
+            cx, cy = goal["center"]
+            self._add("/field/goal", sc.add_cylinder(
+                "/field/goal", radius=float(goal.get("radius", 0.2)), height=0.002,
+                color=(60, 200, 60), opacity=0.35, position=(float(cx), float(cy), 0.001),
+                cast_shadow=False, receive_shadow=False))
+        for k, ob in enumerate(field.get("obstacles") or []):
+            try:
+                self._add_obstacle(k, ob)
+            except (KeyError, TypeError, ValueError) as exc:
+                log.warning("scene: cannot draw field obstacle %d: %s", k, exc)
+
+    def _add_obstacle(self, k: int, ob: dict[str, Any]) -> None:
+        sc, kind = self.scene, ob.get("type")
+        h = float(ob.get("height", 0.3))
+        name = f"/field/obstacles/{k}"
+        color = (150, 150, 150)
+        if kind == "polygon":
+            pts = np.asarray(ob["points"], dtype=float).reshape(-1, 2)
+            ring = np.concatenate([pts, pts[:1]])
+            lo = np.concatenate([ring, np.zeros((len(ring), 1))], axis=1)
+            hi = lo + [0.0, 0.0, h]
+            segs = np.concatenate([np.stack([lo[:-1], lo[1:]], 1), np.stack([hi[:-1], hi[1:]], 1),
+                                   np.stack([lo[:-1], hi[:-1]], 1)]).astype(np.float32)
+            self._add(name, sc.add_line_segments(name, points=segs, colors=color,
+                                                 thickness=0.006))
+        elif kind == "segment":
+            a, b = np.asarray(ob["a"], float), np.asarray(ob["b"], float)
+            d = b - a
+            length = float(np.hypot(*d))
+            self._add(name, sc.add_box(
+                name, color=color, dimensions=(max(length, 1e-3),
+                                               max(float(ob.get("thickness", 0.005)), 0.003), h),
+                position=(*((a + b) / 2), h / 2), wxyz=_yaw_wxyz(math.atan2(d[1], d[0])),
+                opacity=0.8))
+        elif kind == "circle":
+            cx, cy = ob["center"]
+            self._add(name, sc.add_cylinder(
+                name, radius=float(ob["radius"]), height=h, color=(170, 150, 110),
+                position=(float(cx), float(cy), h / 2), opacity=0.8))
+        elif kind == "box":
+            cx, cy = ob["center"]
+            w, d = ob["size"]
+            handle = self._add(name, sc.add_box(
+                name, color=(160, 120, 90), dimensions=(float(w), float(d), h),
+                position=(float(cx), float(cy), h / 2), wxyz=_yaw_wxyz(float(ob.get("yaw", 0.0))),
+                opacity=0.8))
+            if ob.get("motion"):
+                self._moving.append((handle, ob))
+
+    def _update_map(self, grid: dict[str, Any] | None) -> None:
+        if not grid or grid.get("version") == self._map_version:
+            return
+        image = np.asarray(grid["image"])
+        if image.ndim != 2 or image.size == 0:
+            return
+        self._map_version = grid.get("version")
+        res = float(grid["resolution"])
+        ox, oy = (float(v) for v in grid["origin"])
+        h, w = image.shape
+        # image[r, c] is the cell at x = ox + (c + ½) res, y = oy + (r + ½) res (ROS
+        # OccupancyGrid order). viser draws row 0 at +y, so flip; occupied is dark.
+        shade = (255 - np.flipud(image).astype(np.uint8))
+        rgb = np.repeat(shade[:, :, None], 3, axis=2)
+        position = (ox + w * res / 2, oy + h * res / 2, -0.001)
+        handle = self._handles.get("/map/occupancy")
+        if handle is None or self._map_shape != image.shape:
+            if handle is not None:
+                handle.remove()
+            self._add("/map/occupancy", self.scene.add_image(
+                "/map/occupancy", rgb, render_width=w * res, render_height=h * res,
+                format="png", position=position, cast_shadow=False, receive_shadow=False))
+            self._map_shape = image.shape
+        else:
+            handle.image = rgb
+            handle.position = position
+
+    def _update_obstacles(self, points: Any, sources: Any) -> None:
+        pts = np.zeros((0, 2)) if points is None else np.asarray(points, dtype=float).reshape(-1, 2)
+        src = (np.zeros(len(pts), np.uint8) if sources is None
+               else np.asarray(sources, dtype=np.uint8).reshape(-1))
+        if len(src) != len(pts):
+            src = np.zeros(len(pts), np.uint8)
+        prev = self._obstacle_key
+        if prev is not None and np.array_equal(prev[0], pts) and np.array_equal(prev[1], src):
+            return
+        self._obstacle_key = (pts.copy(), src.copy())
+        colors = np.empty((len(pts), 3), np.uint8)
+        colors[:] = OTHER_SOURCE_COLOR
+        for s, c in SOURCE_COLORS.items():
+            colors[src == s] = c
+        xyz = np.concatenate([pts, np.full((len(pts), 1), 0.02)], axis=1).astype(np.float32)
+        if len(xyz) == 0:  # viser needs at least one point: park one out of sight
+            xyz, colors = np.zeros((1, 3), np.float32), np.zeros((1, 3), np.uint8)
+        handle = self._handles.get("/obstacles/points")
+        if handle is None:
+            self._add("/obstacles/points", self.scene.add_point_cloud(
+                "/obstacles/points", points=xyz, colors=colors, point_size=0.015,
+                point_shape="circle", precision="float32"))
+        else:
+            handle.points = xyz
+            handle.colors = colors
+        self._handles["/obstacles/points"].visible = len(pts) > 0
+
+    def _update_scan(self, scan: Any) -> None:
+        if scan is None:
+            return
+        pts = np.asarray(scan, dtype=float).reshape(-1, 2)
+        key = hash(pts.tobytes())
+        if key == self._scan_key or len(pts) == 0:
+            return
+        self._scan_key = key
+        xyz = np.concatenate([pts, np.full((len(pts), 1), self.robot.laser.height)],
+                             axis=1).astype(np.float32)
+        handle = self._handles.get("/scan/points")
+        if handle is None:
+            self._add("/scan/points", self.scene.add_point_cloud(
+                "/scan/points", points=xyz, colors=(220, 30, 30), point_size=0.006,
+                precision="float32"))
+        else:
+            handle.points = xyz
+
+    def _update_trails(self, snap: dict[str, Any]) -> None:
+        for key, qkey in (("estimate", "q"), ("true", "q_true")):
+            q = snap.get(qkey)
+            if not q or len(q) < 2 or not all(math.isfinite(float(v)) for v in q[:2]):
+                continue
+            tr = self._trail[key]
+            xy = (float(q[0]), float(q[1]))
+            if not tr or math.dist(tr[-1], xy) > 0.003:
+                tr.append(xy)
+        now = time.monotonic()
+        if now - self._trail_sent < 0.5:
+            return
+        self._trail_sent = now
+        for key, color in (("estimate", (30, 90, 220)), ("true", (20, 20, 20))):
+            tr = self._trail[key]
+            if len(tr) < 2:
+                continue
+            pts = np.asarray(tr, dtype=np.float32)
+            pts = np.concatenate([pts, np.full((len(pts), 1), 0.004, np.float32)], axis=1)
+            segs = np.stack([pts[:-1], pts[1:]], axis=1)
+            name = f"/trail/{key}"
+            handle = self._handles.get(name)
+            if handle is None:
+                self._add(name, self.scene.add_line_segments(name, points=segs, colors=color,
+                                                             thickness=0.004))
+            else:
+                handle.points = segs
+                handle.colors = np.broadcast_to(np.asarray(color, np.uint8),
+                                                (len(segs), 2, 3)).copy()
+
+    def clear_trails(self) -> None:
+        for tr in self._trail.values():
+            tr.clear()
+
+
+class SceneUpdater:
+    """Calls ``scene.update(snapshot())`` at ``rate_hz`` in a daemon thread.
+
+    The thread only reads snapshots (thread-safe copies) and writes viser handles, which
+    viser queues for its own event loop: nothing here touches the control loop's state.
+    """
+
+    def __init__(self, scene: SnakeScene, snapshot: Callable[[], dict[str, Any]],
+                 rate_hz: float = 15.0) -> None:
+        self.scene = scene
+        self._snapshot = snapshot
+        self._period = 1.0 / rate_hz
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.frames = 0
+        self.errors = 0
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._run, name="scene-updater", daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout: float = 2.0) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+
+    def _run(self) -> None:
+        next_t = time.monotonic()
+        while not self._stop.is_set():
+            try:
+                self.scene.update(self._snapshot())
+                self.frames += 1
+            except Exception:  # keep drawing: a bad frame must not kill the view
+                self.errors += 1
+                if self.errors <= 3 or self.errors % 100 == 0:
+                    log.exception("scene update failed (%d errors)", self.errors)
+            next_t += self._period
+            delay = next_t - time.monotonic()
+            if delay < 0:
+                next_t = time.monotonic()
+                delay = 0.0
+            self._stop.wait(delay)
