@@ -1,0 +1,29 @@
+"""Hector-style 2D SLAM (DESIGN §5; Kohlbrecher et al. 2011; tu-darmstadt-ros-pkg/hector_slam).
+
+Modules, one job each: ``grid`` (log-odds cell rules, multi-resolution grids, ray casting),
+``interp`` (bilinear occupancy and gradient), ``matcher`` (Gauss–Newton, coarse to fine),
+``processor`` (``SlamProcessor.update(scan, pose_hint)``), ``logs`` (log readers, the only file
+I/O), ``metrics`` (the Freiburg relation error).
+"""
+
+from .grid import GridLevel, LogOddsRules, MultiResolutionMap
+from .interp import interpolate
+from .matcher import MatchResult, match
+from .metrics import RelationError, relation_error, relation_errors
+from .processor import (
+    BeamStats,
+    LaserScan,
+    SlamConfig,
+    SlamProcessor,
+    SlamResult,
+    compose,
+    relative,
+    valid_beams,
+    velocity_delta,
+)
+
+__all__ = [
+    "BeamStats", "GridLevel", "LaserScan", "LogOddsRules", "MatchResult", "MultiResolutionMap",
+    "RelationError", "SlamConfig", "SlamProcessor", "SlamResult", "compose", "interpolate",
+    "match", "relation_error", "relation_errors", "relative", "valid_beams", "velocity_delta",
+]
