@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .kinematics import link_angles, link_centers
-from .model import constraint_row_gradients, constraint_rows
+from .model import constraint_rows
 from .obstacles import ObstacleIndex
 from .params import ControllerParams
 
@@ -88,7 +88,9 @@ def evaluate(q: np.ndarray, grounded: np.ndarray, obstacles: ObstacleIndex,
     q = np.asarray(q, dtype=float)
     theta = link_angles(q) if theta is None else theta
     p = link_centers(q, l, theta) if centers is None else centers
-    A, _ = constraint_rows(theta, l) if rows is None else rows
+    if rows is None or (gradient and len(rows) < 3):
+        rows = constraint_rows(theta, l, gradients=gradient)
+    A = rows[0]
     g = grounded.astype(float)
 
     # V_s (eq. 10): M = ÃᵀÃ = Σ over grounded rows of a_iᵀ a_i.
@@ -110,20 +112,20 @@ def evaluate(q: np.ndarray, grounded: np.ndarray, obstacles: ObstacleIndex,
     V = params.a_s * V_s + params.a_l * V_l + params.a_o * V_o
     terms = CostTerms(V=V, V_s=V_s, V_l=V_l, V_o=V_o, det=det, d=d)
     if gradient:
-        terms.eta = (params.a_s * _grad_Vs(theta, A, Ag, M, det, V_s, l)
+        terms.eta = (params.a_s * _grad_Vs(rows[2], Ag, M, det, V_s)
                      + params.a_l * 4.0 * phi**3
                      + params.a_o * _grad_Vo(theta, p, d, o, params.d0, l))
     return terms
 
 
-def _grad_Vs(theta, A, Ag, M, det, V_s, l):
+def _grad_Vs(dA, Ag, M, det, V_s):
     """∂V_s/∂φ_k = −V_s tr(M⁻¹ ∂M/∂φ_k) = −2 V_s Σ_i g_i (a_i M⁻¹) · ∂a_i/∂φ_k."""
     with np.errstate(divide="ignore", invalid="ignore"):
         Minv = _adj3(M) / det[..., None, None]
     Z = np.einsum("...ri,...ij->...rj", Ag, Minv)  # g_i a_i M⁻¹, (..., n−1, 3)
-    dA = constraint_row_gradients(theta, l)  # (..., n−1, 3, n−1)
     tr = np.einsum("...rj,...rjk->...k", Z, dA)
-    grad = -2.0 * V_s[..., None] * tr
+    with np.errstate(invalid="ignore", over="ignore"):
+        grad = -2.0 * V_s[..., None] * tr
     return np.where(np.isfinite(grad), grad, 0.0)
 
 

@@ -34,49 +34,54 @@ def _link_weights(n: int, l: float) -> np.ndarray:
     return w
 
 
-def constraint_rows(theta: np.ndarray, l: float) -> tuple[np.ndarray, np.ndarray]:
-    """Rows a_i, b_i of every wheeled link i = 2..n (eq. 1).
+def constraint_rows(theta: np.ndarray, l: float,
+                    gradients: bool = False) -> tuple[np.ndarray, ...]:
+    """Rows a_i, b_i of every wheeled link i = 2..n (eq. 1), and optionally ∂a_i/∂φ_k.
 
     Parameters
     ----------
     theta : (..., n) absolute link angles (rad)
     l : half link length (m)
+    gradients : also return dA = ∂a_i/∂φ_k (w held fixed), see below
 
     Returns
     -------
     A : (..., n−1, 3), row i−2 is a_i
     B : (..., n−1, n−1), row i−2 is b_i, column k−1 is joint k
+    dA : (..., n−1, 3, n−1), only with ``gradients``. ∂θ_i/∂φ_k = 1 for i ≥ k+1, so for
+        k ≤ i−1: ∂a_i/∂φ_k = [−cos θ_i, −sin θ_i, −Σ_{j≤k} W_j sin(θ_i − θ_j)], W_1 = l,
+        W_j = 2l; zero for k ≥ i.
     """
     n = theta.shape[-1]
-    C = np.cos(theta[..., :, None] - theta[..., None, :])  # C[I, J] = cos(θ_I − θ_J)
-    strict = np.tril(np.ones((n, n), dtype=bool), k=-1)  # J < I
+    D = theta[..., 1:, None] - theta[..., None, :]  # D[I−1, J] = θ_I − θ_J, rows I = 1..n−1
+    C = np.cos(D)
+    strict = _STRICT.get(n)
+    if strict is None:
+        strict = _STRICT[n] = np.tril(np.ones((n - 1, n), dtype=bool), k=0)  # J < I
     L = np.where(strict, C, 0.0)
-    # S[I, K] = Σ_{J=K+1}^{I−1} C[I, J]: reverse cumulative sum along J, shifted by one.
-    rev = np.cumsum(L[..., ::-1], axis=-1)[..., ::-1]  # Σ_{J ≥ K} L[I, J]
-    S = np.concatenate([rev[..., :, 1:], np.zeros(rev.shape[:-1] + (1,))], axis=-1)
-    B_full = -(l + 2.0 * l * S)  # (..., n, n), valid for K ≤ I−1
-    B_full = np.where(strict, B_full, 0.0)
-    B = B_full[..., 1:, : n - 1]
-    c = -B_full[..., 1:, 0] + l * C[..., 1:, 0]  # third entry of a_i
-    A = np.stack([-np.sin(theta[..., 1:]), np.cos(theta[..., 1:]), c], axis=-1)
-    return A, B
+    # S[I, K] = Σ_{J=K+1}^{I−1} C[I, J], for K = 0..n−2: reverse cumulative sum along J.
+    S = np.cumsum(L[..., :0:-1], axis=-1)[..., ::-1]  # Σ_{J ≥ K+1} L[I, J]
+    B = np.where(strict[:, : n - 1], -(l + 2.0 * l * S), 0.0)
+    c = -B[..., 0] + l * C[..., 0]  # third entry of a_i
+    sin_i, cos_i = np.sin(theta[..., 1:]), np.cos(theta[..., 1:])
+    A = np.stack([-sin_i, cos_i, c], axis=-1)
+    if not gradients:
+        return A, B
+    T = np.cumsum(np.sin(D) * _link_weights(n, l), axis=-1)[..., : n - 1]
+    mask = strict[:, : n - 1]
+    dA = np.empty(theta.shape[:-1] + (n - 1, 3, n - 1))
+    dA[..., 0, :] = np.where(mask, -cos_i[..., None], 0.0)
+    dA[..., 1, :] = np.where(mask, -sin_i[..., None], 0.0)
+    dA[..., 2, :] = np.where(mask, -T, 0.0)
+    return A, B, dA
+
+
+_STRICT: dict[int, np.ndarray] = {}
 
 
 def constraint_row_gradients(theta: np.ndarray, l: float) -> np.ndarray:
-    """∂a_i/∂φ_k for every wheeled link, shape (..., n−1, 3, n−1) (w held fixed).
-
-    ∂θ_i/∂φ_k = 1 for i ≥ k+1, so for k ≤ i−1:
-    ∂a_i/∂φ_k = [−cos θ_i, −sin θ_i, −Σ_{j≤k} W_j sin(θ_i − θ_j)], W_1 = l, W_j = 2l.
-    """
-    n = theta.shape[-1]
-    Sn = np.sin(theta[..., :, None] - theta[..., None, :])  # Sn[I, J]
-    T = np.cumsum(Sn * _link_weights(n, l), axis=-1)  # T[I, K] = Σ_{J≤K} W_J Sn[I, J]
-    strict = np.tril(np.ones((n, n), dtype=bool), k=-1)[1:, : n - 1]  # K ≤ I−1, rows I ≥ 1
-    dA = np.zeros(theta.shape[:-1] + (n - 1, 3, n - 1))
-    dA[..., 0, :] = np.where(strict, -np.cos(theta[..., 1:, None]), 0.0)
-    dA[..., 1, :] = np.where(strict, -np.sin(theta[..., 1:, None]), 0.0)
-    dA[..., 2, :] = np.where(strict, -T[..., 1:, : n - 1], 0.0)
-    return dA
+    """∂a_i/∂φ_k for every wheeled link, shape (..., n−1, 3, n−1); see :func:`constraint_rows`."""
+    return constraint_rows(theta, l, gradients=True)[2]
 
 
 def grounded_mask(modes: Iterable[frozenset[int]], n: int) -> np.ndarray:

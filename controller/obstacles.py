@@ -43,9 +43,11 @@ class ObstacleIndex:
         flat = p.reshape(-1, 2)
         d = np.full(len(flat), np.inf)
         o = np.full((len(flat), 2), np.nan)
-        if self._tree is not None and len(flat):
-            dist, idx = self._tree.query(flat, k=1, distance_upper_bound=max_distance)
+        ok = np.all(np.isfinite(flat), axis=1)
+        if self._tree is not None and ok.any():
+            dist, idx = self._tree.query(flat[ok], k=1, distance_upper_bound=max_distance)
             hit = np.isfinite(dist)
-            d[hit] = dist[hit]
-            o[hit] = self.points_map[idx[hit]]
+            rows = np.flatnonzero(ok)[hit]
+            d[rows] = dist[hit]
+            o[rows] = self.points_map[idx[hit]]
         return d.reshape(p.shape[:-1]), o.reshape(p.shape)

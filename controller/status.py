@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from enum import Enum
+from enum import StrEnum
 
 
-class Status(str, Enum):
+class Status(StrEnum):
     """Why the robot moves the way it does this tick. The value is what recordings carry."""
 
     OK = "ok"

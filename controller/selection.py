@@ -1,0 +1,199 @@
+"""Mode selection (paper eq. 6) under the static-stability conditions (eqs. 7, 8).
+
+At t_k every candidate mode σ is predicted over [t_k, t_k + ΔT] by integrating the joint
+law (3) with the closed loop (4), ẇ = ẇ_d, against the obstacle points known at t_k:
+
+.. math::
+
+    \\min_{σ_k} \\int_{t_k}^{t_{k+1}} V_{σ_k}(\\hat q)\\, dt \\quad (6)
+
+Integrator: explicit Euler with ``params.steps`` steps (default 10) of h = ΔT/steps; the
+integral is the trapezoidal rule over the steps+1 samples. A candidate is rejected when
+(7) fails at t_k for the links grounded both before and after the switch, when (8) fails at
+any sample, when Ã loses full column rank (det(ÃᵀÃ) ≤ det_min) or when a predicted yaw
+angle leaves its limit. Ties break to the lower mode index; when no candidate is feasible
+the current mode stays (status NO_FEASIBLE_MODE).
+
+:func:`select_mode` runs all candidates at once as one batch; :func:`select_mode_reference`
+is the plain per-mode loop (explicit pseudo-inverse, scipy ConvexHull) that the tests and
+the benchmark compare it with.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import ConvexHull
+
+from .cost import evaluate, f_obstacle
+from .joint_law import joint_velocity, joint_velocity_pinv
+from .kinematics import center_of_gravity, head_velocity_desired, link_angles, link_centers
+from .model import constraint_matrices, constraint_rows, grounded_mask
+from .obstacles import ObstacleIndex
+from .params import ControllerParams
+from .robot import RobotParams
+from .stability import inside_support, support_mask, support_points
+from .status import Status
+
+UNSTABLE_SWITCH = "unstable_switch"  # (7)
+UNSTABLE = "unstable"  # (8)
+SINGULAR = "singular"  # rank loss of Ã
+JOINT_LIMIT = "joint_limit"
+
+
+@dataclass
+class Selection:
+    """Result of one mode selection at t_k."""
+
+    index: int
+    """Index of the chosen mode in ``modes`` (or of the kept mode; −1 if it is not listed)."""
+    lifted: frozenset[int]
+    costs: np.ndarray
+    """(M,) predicted ∫V dt per candidate; NaN where rejected."""
+    reasons: list[str | None]
+    """Per candidate: None if feasible, else the first reason it was rejected."""
+    status: Status
+
+    def table(self, modes: list[frozenset[int]]) -> list[dict]:
+        """Per-candidate rows, JSON-ready, for recordings and the console."""
+        return [{"mode": i, "lifted": sorted(m),
+                 "cost": None if np.isnan(c) else float(c), "rejected": r}
+                for i, (m, c, r) in enumerate(zip(modes, self.costs, self.reasons, strict=True))]
+
+
+def _finish(modes, current, costs, reasons) -> Selection:
+    feasible = [i for i, r in enumerate(reasons) if r is None]
+    if not feasible:
+        idx = modes.index(current) if current in modes else -1
+        return Selection(idx, current, costs, reasons, Status.NO_FEASIBLE_MODE)
+    best = min(feasible, key=lambda i: (costs[i], i))
+    return Selection(best, modes[best], costs, reasons, Status.OK)
+
+
+def select_mode(q: np.ndarray, cmd: tuple[float, float], current: frozenset[int],
+                modes: list[frozenset[int]], obstacles: ObstacleIndex, robot: RobotParams,
+                params: ControllerParams) -> Selection:
+    """Solve eq. (6) over ``modes`` for the configuration q (n+2,) at t_k, batched.
+
+    Parameters
+    ----------
+    q : configuration estimate at t_k
+    cmd : operator command (v_t m/s ≥ 0, v_r rad/s), held over the prediction
+    current : lifted links of the mode in effect before t_k (for condition 7)
+    modes : candidate modes; obstacles : points known at t_k (map frame)
+    """
+    n, l = robot.n, robot.l
+    M = len(modes)
+    g = grounded_mask(modes, n)  # (M, n−1)
+    g_prev = grounded_mask([current], n)[0]
+    masses = np.asarray(robot.mass_vector())
+    h = params.dT / params.steps
+
+    reason = np.zeros(M, dtype=np.int8)  # 0 feasible, else code
+    codes = {1: UNSTABLE_SWITCH, 2: UNSTABLE, 3: SINGULAR, 4: JOINT_LIMIT}
+
+    # (7): C_G(t_k) inside the polygon of the links grounded before and after the switch.
+    theta0 = link_angles(q)
+    p0 = link_centers(q, l, theta0)
+    ok7 = inside_support(center_of_gravity(p0, masses), support_points(p0, theta0, robot.b),
+                         support_mask(g & g_prev))
+    reason[~ok7] = 1
+
+    Q = np.repeat(np.asarray(q, dtype=float)[None, :], M, axis=0)
+    integral = np.zeros(M)
+    for j in range(params.steps + 1):
+        theta = link_angles(Q)
+        p = link_centers(Q, l, theta)
+        rows = constraint_rows(theta, l, gradients=j < params.steps)
+        terms = evaluate(Q, g, obstacles, params, l, gradient=j < params.steps,
+                         theta=theta, centers=p, rows=rows)
+        ok8 = inside_support(center_of_gravity(p, masses), support_points(p, theta, robot.b),
+                             support_mask(g))
+        reason[(reason == 0) & ~ok8] = 2
+        reason[(reason == 0) & ~(terms.det > params.det_min)] = 3
+        reason[(reason == 0) & np.any(np.abs(Q[:, 3:]) > robot.yaw_limit, axis=1)] = 4
+        weight = 0.5 if j in (0, params.steps) else 1.0
+        integral += weight * h * np.where(np.isfinite(terms.V), terms.V, 0.0)
+        if j == params.steps:
+            break
+        w_dot_d = head_velocity_desired(Q[:, 2], cmd[0], cmd[1])
+        u = joint_velocity(rows[0], rows[1], g, w_dot_d, terms.eta, params.alpha)
+        live = (reason == 0)[:, None]  # rejected candidates stop moving
+        Q = Q + np.where(live, h * np.concatenate([w_dot_d, u], axis=1), 0.0)
+
+    reasons = [codes.get(int(r)) for r in reason]
+    costs = np.where(reason == 0, integral, np.nan)
+    return _finish(modes, current, costs, reasons)
+
+
+def _point_in_hull(point: np.ndarray, pts: np.ndarray) -> bool:
+    try:
+        hull = ConvexHull(pts)
+    except Exception:  # degenerate (collinear) support: no area
+        return False
+    return bool(np.all(hull.equations[:, :2] @ point + hull.equations[:, 2] < -1e-12))
+
+
+def _stable_reference(q, lifted, robot) -> bool:
+    theta = link_angles(q)
+    p = link_centers(q, robot.l, theta)
+    pts = [p[0]]
+    for i in range(2, robot.n + 1):
+        if i not in lifted:
+            nrm = np.array([-np.sin(theta[i - 1]), np.cos(theta[i - 1])])
+            pts += [p[i - 1] + robot.b * nrm, p[i - 1] - robot.b * nrm]
+    cog = center_of_gravity(p, np.asarray(robot.mass_vector()))
+    return _point_in_hull(cog, np.array(pts))
+
+
+def _cost_reference(q, lifted, obstacles, params, robot):
+    A_t, B_t = constraint_matrices(q, lifted, robot)
+    det = float(np.linalg.det(A_t.T @ A_t))
+    V_s = 1.0 / det if det > 0 else np.inf
+    V_l = float(np.sum(q[3:] ** 4))
+    p = link_centers(q, robot.l)
+    V_o = 0.0
+    for i in range(1, robot.n):
+        d, _ = obstacles.nearest(p[i])
+        V_o += float(f_obstacle(np.asarray(d), params.d0))
+    return params.a_s * V_s + params.a_l * V_l + params.a_o * V_o, det, A_t, B_t
+
+
+def select_mode_reference(q, cmd, current, modes, obstacles, robot, params) -> Selection:
+    """The plain per-mode loop of eq. (6): same method, one candidate and one step at a time."""
+    n = robot.n
+    h = params.dT / params.steps
+    prev_grounded = set(range(2, n + 1)) - set(current)
+    costs = np.full(len(modes), np.nan)
+    reasons: list[str | None] = []
+    for m, lifted in enumerate(modes):
+        grounded = set(range(2, n + 1)) - set(lifted)
+        common_lifted = frozenset(set(range(2, n + 1)) - (grounded & prev_grounded))
+        if not _stable_reference(q, common_lifted, robot):
+            reasons.append(UNSTABLE_SWITCH)
+            continue
+        qh = np.asarray(q, dtype=float).copy()
+        total, why = 0.0, None
+        g = grounded_mask([lifted], n)[0]
+        for j in range(params.steps + 1):
+            V, det, A_t, B_t = _cost_reference(qh, lifted, obstacles, params, robot)
+            if not _stable_reference(qh, lifted, robot):
+                why = UNSTABLE
+            elif not det > params.det_min:
+                why = SINGULAR
+            elif np.any(np.abs(qh[3:]) > robot.yaw_limit):
+                why = JOINT_LIMIT
+            if why:
+                break
+            total += (0.5 if j in (0, params.steps) else 1.0) * h * V
+            if j == params.steps:
+                break
+            eta = evaluate(qh, g, obstacles, params, robot.l).eta
+            w_dot_d = head_velocity_desired(qh[2], cmd[0], cmd[1])
+            u = joint_velocity_pinv(A_t, B_t, w_dot_d, eta, params.alpha)
+            qh = qh + h * np.concatenate([w_dot_d, u])
+        reasons.append(why)
+        if why is None:
+            costs[m] = total
+    return _finish(modes, current, costs, reasons)

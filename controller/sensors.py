@@ -1,0 +1,129 @@
+"""Sensor mounting and the conversion of readings into map-frame obstacle points (pure math).
+
+Frames (REP-103): the ``map`` frame is the world; a *link frame* has its origin at the link
+center p_i, x forward (−e_i: the head travels along −e_1), y left, z up, so its yaw in the
+map frame is θ_i − π. The *laser frame* is the link-1 frame (the laser sits at the center
+of link 1, paper §IV).
+
+Link range sensors (DESIGN §4), sensor index s:
+
+* s = 2(i−1):   link i, left side,  origin (0, +w/2), pointing +y (+90° from the axis)
+* s = 2(i−1)+1: link i, right side, origin (0, −w/2), pointing −y (−90°)
+* s = 2n (if ``forward_on_head``): link 1, front end, origin (l, 0), pointing +x
+
+with w the body width, so S = 2n (+1) sensors; a reading is the distance (m) from the
+sensor origin (on the body surface) along its direction.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .kinematics import link_angles, link_centers
+from .robot import RobotParams
+
+
+@dataclass(frozen=True)
+class SensorMounting:
+    """Link range sensor mounting in the link frames; every array has length S."""
+
+    link: np.ndarray
+    """(S,) int, link number 1..n carrying the sensor."""
+    origin: np.ndarray
+    """(S, 2) sensor origin in its link frame (m)."""
+    yaw: np.ndarray
+    """(S,) beam direction in its link frame (rad, 0 = forward, +π/2 = left)."""
+    min_range: float
+    max_range: float
+
+    def __len__(self) -> int:
+        return len(self.link)
+
+
+def sensor_mounting(robot: RobotParams) -> SensorMounting:
+    """The DESIGN §4 mounting for ``robot`` (index order in the module docstring)."""
+    n, half_w = robot.n, robot.body_width / 2.0
+    link = np.repeat(np.arange(1, n + 1), 2)
+    origin = np.tile([[0.0, half_w], [0.0, -half_w]], (n, 1))
+    yaw = np.tile([np.pi / 2, -np.pi / 2], n)
+    if robot.range_sensor.forward_on_head:
+        link = np.append(link, 1)
+        origin = np.vstack([origin, [[robot.l, 0.0]]])
+        yaw = np.append(yaw, 0.0)
+    rs = robot.range_sensor
+    return SensorMounting(link=link, origin=origin, yaw=yaw, min_range=rs.min_range,
+                          max_range=rs.max_range)
+
+
+def link_frames(q: np.ndarray, robot: RobotParams) -> tuple[np.ndarray, np.ndarray]:
+    """Link frame poses in the map frame: origins (..., n, 2) (m) and yaws (..., n) (rad)."""
+    theta = link_angles(q)
+    return link_centers(q, robot.l, theta), theta - np.pi
+
+
+def sensor_rays_map(q: np.ndarray, robot: RobotParams,
+                    mounting: SensorMounting | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Sensor origins (..., S, 2) (m) and unit directions (..., S, 2) in the map frame for
+    configurations q (..., n+2)."""
+    m = sensor_mounting(robot) if mounting is None else mounting
+    centers, yaw = link_frames(q, robot)
+    k = m.link - 1
+    c, s = np.cos(yaw[..., k]), np.sin(yaw[..., k])  # (..., S)
+    ox, oy = m.origin[:, 0], m.origin[:, 1]
+    origins = centers[..., k, :] + np.stack([c * ox - s * oy, s * ox + c * oy], axis=-1)
+    a = yaw[..., k] + m.yaw
+    return origins, np.stack([np.cos(a), np.sin(a)], axis=-1)
+
+
+def range_points_map(q: np.ndarray, ranges: np.ndarray, robot: RobotParams,
+                     mounting: SensorMounting | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Obstacle points from link range readings.
+
+    Parameters
+    ----------
+    q : (n+2,) configuration used to place the sensors (map frame)
+    ranges : (S,) readings (m); NaN, inf and values outside [min_range, max_range] are dropped
+
+    Returns
+    -------
+    points : (K, 2) obstacle points in the map frame (m)
+    sensor_index : (K,) int, the sensor s each point came from
+    """
+    m = sensor_mounting(robot) if mounting is None else mounting
+    r = np.asarray(ranges, dtype=float)
+    if r.shape != (len(m),):
+        raise ValueError(f"ranges must have shape ({len(m)},), got {r.shape}")
+    with np.errstate(invalid="ignore"):
+        ok = np.isfinite(r) & (r >= m.min_range) & (r <= m.max_range)
+    origins, dirs = sensor_rays_map(q, robot, m)
+    idx = np.flatnonzero(ok)
+    return origins[idx] + r[idx, None] * dirs[idx], idx
+
+
+def laser_pose_map(q: np.ndarray) -> np.ndarray:
+    """Laser pose [x, y, yaw] in the map frame, shape (..., 3): at the center of link 1,
+    x forward, so yaw = θ_1 − π (rad)."""
+    q = np.asarray(q, dtype=float)
+    return np.concatenate([q[..., 0:2], q[..., 2:3] - np.pi], axis=-1)
+
+
+def scan_points_laser(scan) -> np.ndarray:
+    """Valid returns of a :class:`hardware.backend.Scan` as (K, 2) points in the laser frame
+    (m): NaN/inf and readings outside [range_min, range_max] are dropped."""
+    r = np.asarray(scan.ranges, dtype=float)
+    with np.errstate(invalid="ignore"):
+        ok = np.isfinite(r) & (r >= scan.range_min) & (r <= scan.range_max)
+    a = scan.angles[ok]
+    return np.stack([r[ok] * np.cos(a), r[ok] * np.sin(a)], axis=-1)
+
+
+def scan_points_map(scan, pose: np.ndarray) -> np.ndarray:
+    """Valid returns of ``scan`` as (K, 2) points in the map frame for laser pose
+    [x, y, yaw] (map frame, m, rad), e.g. :func:`laser_pose_map` of the estimated q."""
+    pts = scan_points_laser(scan)
+    x, y, yaw = pose
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.stack([x + c * pts[:, 0] - s * pts[:, 1], y + s * pts[:, 0] + c * pts[:, 1]],
+                    axis=-1)

@@ -1,0 +1,129 @@
+"""The per-tick pipeline, MoveIt Servo style: command → mode → joint law → limits.
+
+:func:`joint_step` is pure: it takes the estimate, the mode and the command and returns the
+yaw velocities, pitch references, cost terms and a :class:`Status`. :class:`Controller`
+adds the only state the method has, the mode σ(t) and its switching times t_k = kΔT, and
+calls :func:`controller.selection.select_mode` at each t_k. Neither knows whether the robot
+is real or simulated.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .cost import CostTerms, evaluate
+from .joint_law import apply_limits, joint_velocity
+from .kinematics import head_velocity_desired, link_angles, link_centers
+from .model import constraint_rows, grounded_mask
+from .modes import mode_set, pitch_reference
+from .obstacles import ObstacleIndex
+from .params import ControllerParams
+from .robot import RobotParams
+from .selection import Selection, select_mode
+from .status import Status
+
+DISPLAY_RANGE = 2.0
+"""Radius (m) of the nearest-obstacle search used for the displayed d_i (V_o needs only d_0)."""
+
+
+@dataclass
+class StepResult:
+    """What one control tick decided."""
+
+    u: np.ndarray
+    """(n−1,) yaw joint velocities (rad/s), after limits."""
+    psi_ref: np.ndarray
+    """(n−1,) pitch references (rad)."""
+    lifted: frozenset[int]
+    terms: CostTerms
+    status: Status
+    limited_joints: list[int] = field(default_factory=list)
+
+
+def joint_step(q: np.ndarray, lifted: frozenset[int], cmd: tuple[float, float],
+               obstacles: ObstacleIndex, robot: RobotParams, params: ControllerParams,
+               dt: float) -> StepResult:
+    """One tick of the joint law for mode ``lifted``: eq. (2) → eq. (3) → limits.
+
+    Parameters
+    ----------
+    q : (n+2,) configuration estimate; cmd : (v_t m/s, v_r rad/s)
+    dt : control period (s), over which the joint-angle limit must hold
+    """
+    n = robot.n
+    psi_ref = pitch_reference(lifted, n, robot.lift_angle)
+    q = np.asarray(q, dtype=float)
+    if q.shape != (n + 2,) or not np.all(np.isfinite(q)) or not np.all(np.isfinite(cmd)):
+        zero = np.zeros(n - 1)
+        nan = np.full((), np.nan)
+        terms = CostTerms(V=nan, V_s=nan, V_l=nan, V_o=nan, det=nan, d=np.full(n, np.inf))
+        return StepResult(zero, psi_ref, lifted, terms, Status.BAD_INPUT)
+    g = grounded_mask([lifted], n)[0]
+    theta = link_angles(q)
+    rows = constraint_rows(theta, robot.l)
+    terms = evaluate(q, g, obstacles, params, robot.l, theta=theta,
+                     centers=link_centers(q, robot.l, theta), rows=rows, d_query=DISPLAY_RANGE)
+    w_dot_d = head_velocity_desired(q[2], cmd[0], cmd[1])
+    u = joint_velocity(rows[0], rows[1], g, w_dot_d, terms.eta, params.alpha)
+    u, status, joints = apply_limits(u, q[3:], dt, robot.yaw_limit, robot.yaw_speed_limit)
+    if status is not Status.BAD_INPUT and not terms.det > params.det_min:
+        status = Status.SINGULAR  # the most important thing to tell the operator
+    return StepResult(u, psi_ref, lifted, terms, status, joints)
+
+
+class Controller:
+    """The switched controller: the mode σ(t), re-selected by eq. (6) at every t_k = kΔT.
+
+    ``modes`` defaults to the set named by ``params.mode_set``. The starting mode is all
+    links grounded (the safe state on power-up) until the first selection at t = 0.
+    """
+
+    def __init__(self, robot: RobotParams, params: ControllerParams | None = None,
+                 modes: list[frozenset[int]] | None = None):
+        if robot.n < 4:
+            raise ValueError("the controller needs n ≥ 4 (at least 3 wheeled links for rank 3)")
+        self.robot = robot
+        self.params = (params or ControllerParams()).validate()
+        self.modes = modes if modes is not None else mode_set(self.params.mode_set, robot.n,
+                                                              robot.modes)
+        self.lifted: frozenset[int] = frozenset()
+        self.mode_index = -1
+        self.next_switch = 0.0
+        self.last_selection: Selection | None = None
+
+    def set_params(self, params: ControllerParams) -> None:
+        """Apply new parameters (validated) and the mode set they name, from the next tick."""
+        self.params = params.validate()
+        self.modes = mode_set(params.mode_set, self.robot.n, self.robot.modes)
+        self.mode_index = self.modes.index(self.lifted) if self.lifted in self.modes else -1
+
+    def due(self, t: float) -> bool:
+        """True when t has reached the next switching time t_k."""
+        return t >= self.next_switch - 1e-9
+
+    def select(self, t: float, q: np.ndarray, cmd: tuple[float, float],
+               obstacles: ObstacleIndex) -> Selection:
+        """Run eq. (6) for the switching time at or before t and adopt its mode."""
+        sel = select_mode(q, cmd, self.lifted, self.modes, obstacles, self.robot, self.params)
+        self.adopt(t, sel)
+        return sel
+
+    def adopt(self, t: float, sel: Selection) -> None:
+        """Take a selection's mode (computed here or elsewhere) and schedule the next t_k."""
+        self.last_selection = sel
+        self.lifted, self.mode_index = sel.lifted, sel.index
+        k = int(np.floor(t / self.params.dT + 1e-9))
+        self.next_switch = (k + 1) * self.params.dT
+
+    def step(self, t: float, q: np.ndarray, cmd: tuple[float, float],
+             obstacles: ObstacleIndex, dt: float) -> tuple[StepResult, Selection | None]:
+        """One tick at time t (s): mode selection if t_k is due, then the joint law."""
+        sel = None
+        if self.due(t) and np.all(np.isfinite(q)):
+            sel = self.select(t, q, cmd, obstacles)
+        result = joint_step(q, self.lifted, cmd, obstacles, self.robot, self.params, dt)
+        if sel is not None and sel.status is Status.NO_FEASIBLE_MODE and result.status is Status.OK:
+            result.status = Status.NO_FEASIBLE_MODE
+        return result, sel

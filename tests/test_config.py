@@ -1,0 +1,67 @@
+"""Robot config and controller parameters: defaults, loading, and errors that name the key."""
+
+import math
+
+import pytest
+
+from controller.params import ControllerParams, params_from_dict
+from controller.robot import ConfigError, RobotParams, load_robot, robot_from_dict
+
+
+def test_defaults_are_design_section_4():
+    r = load_robot(None)
+    assert (r.n, r.l, r.body_width, r.tread, r.link_mass) == (9, 0.05, 0.1, 0.1, 0.25)
+    assert r.yaw_limit == pytest.approx(math.pi / 2) and r.yaw_speed_limit == 2.0
+    assert (r.lift_angle, r.lift_time) == (0.1, 0.2)
+    assert r.laser.beams == 1081 and r.laser.fov == pytest.approx(math.radians(270))
+    assert r.range_sensor.max_range == 1.0
+    p = ControllerParams()
+    assert (p.dT, p.alpha, p.a_s, p.a_l, p.a_o, p.d0) == (1.0, -1.0, 0.3, 0.001, 30.0, 0.3)
+
+
+def test_toml_with_degrees_and_sections(tmp_path):
+    f = tmp_path / "robot.toml"
+    f.write_text('n = 7\nl = 0.06\nyaw_limit_deg = 80\nmodes = [[3, 4], [7]]\n'
+                 '[laser]\nbeams = 682\nfov_deg = 240\nmax_range = 4.0\n')
+    r = load_robot(f)
+    assert r.n == 7 and r.yaw_limit == pytest.approx(math.radians(80))
+    assert r.laser.fov == pytest.approx(math.radians(240)) and r.laser.beams == 682
+    assert r.modes == (frozenset({3, 4}), frozenset({7}))
+    assert r.to_dict()["modes"] == [[3, 4], [7]]
+
+
+@pytest.mark.parametrize("doc,key", [
+    ({"nn": 9}, "nn"),
+    ({"n": 2}, "n"),
+    ({"l": -0.1}, "l"),
+    ({"l": float("nan")}, "l"),
+    ({"laser": {"beamz": 3}}, "laser.beamz"),
+    ({"laser": {"max_range": 0.01}}, "laser.max_range"),
+    ({"tread_deg": 5}, "tread_deg"),
+    ({"modes": [[1, 2]]}, "modes"),
+    ({"modes": [[2, 3, 4, 5, 6, 7]]}, "modes"),
+    ({"masses": [1.0, 2.0]}, "masses"),
+])
+def test_bad_robot_configs_name_the_key(doc, key):
+    with pytest.raises(ConfigError, match=f"'{key}'"):
+        robot_from_dict(doc)
+
+
+def test_unparseable_file(tmp_path):
+    f = tmp_path / "bad.toml"
+    f.write_text("n = = 3")
+    with pytest.raises(ConfigError, match="cannot parse"):
+        load_robot(f)
+
+
+def test_params_reject_unknown_and_bad_values():
+    with pytest.raises(ConfigError, match="'a_0'"):
+        params_from_dict({"a_0": 1.0})
+    with pytest.raises(ConfigError, match="'alpha'"):
+        ControllerParams().updated(alpha=1.0)
+    with pytest.raises(ConfigError, match="'steps'"):
+        ControllerParams().updated(steps=2.5)
+    with pytest.raises(ConfigError, match="'mode_set'"):
+        ControllerParams().updated(mode_set="all")
+    assert ControllerParams().updated(a_o=0).a_o == 0.0
+    assert RobotParams().validate().n == 9

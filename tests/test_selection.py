@@ -1,0 +1,99 @@
+"""Mode selection (eq. 6): the batched solver against the plain per-mode loop."""
+
+import numpy as np
+import pytest
+
+from controller.modes import full_modes, reduced_modes
+from controller.obstacles import ObstacleIndex
+from controller.params import ControllerParams
+from controller.robot import RobotParams
+from controller.selection import (
+    JOINT_LIMIT,
+    SINGULAR,
+    UNSTABLE,
+    UNSTABLE_SWITCH,
+    select_mode,
+    select_mode_reference,
+)
+from controller.status import Status
+from controller.step import Controller
+
+ROBOT = RobotParams()
+Q0 = np.array([0.0, 0.0, np.pi, 0.4, 0.34, -0.3, -0.4, -0.11, 0.37, 0.26, -0.26])
+
+
+def compare(q, cmd, current, modes, obstacles, params=None):
+    params = params or ControllerParams()
+    fast = select_mode(q, cmd, current, modes, obstacles, ROBOT, params)
+    ref = select_mode_reference(q, cmd, current, modes, obstacles, ROBOT, params)
+    assert fast.reasons == ref.reasons
+    ok = ~np.isnan(ref.costs)
+    assert np.array_equal(ok, ~np.isnan(fast.costs))
+    np.testing.assert_allclose(fast.costs[ok], ref.costs[ok], rtol=1e-6)
+    assert fast.index == ref.index and fast.status == ref.status
+    return fast
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_batched_equals_reference_reduced(seed):
+    rng = np.random.default_rng(seed)
+    q = Q0 + np.concatenate([rng.normal(0, 0.1, 3), rng.normal(0, 0.15, 8)])
+    pts = rng.uniform(-1.2, 1.2, (3000, 2))
+    sel = compare(q, (0.05, rng.uniform(-0.2, 0.2)), frozenset(), reduced_modes(9),
+                  ObstacleIndex(pts))
+    assert sel.lifted == reduced_modes(9)[sel.index]
+
+
+def test_batched_equals_reference_full():
+    rng = np.random.default_rng(11)
+    pts = rng.uniform(-1.2, 1.2, (2000, 2))
+    sel = compare(Q0, (0.05, 0.1), frozenset({4, 5}), full_modes(9), ObstacleIndex(pts))
+    assert sel.status is Status.OK
+    # this scene exercises every rejection rule but rank loss, and leaves most modes feasible
+    assert {UNSTABLE_SWITCH, UNSTABLE, JOINT_LIMIT, None} == set(sel.reasons)
+    assert sel.reasons.count(None) > 100
+
+
+def test_selection_avoids_the_obstacle_side():
+    """An obstacle beside links 4–5: the chosen mode's predicted cost is the minimum."""
+    from controller.kinematics import link_centers
+    p = link_centers(Q0, ROBOT.l)
+    pts = p[3:5] + np.array([0.0, 0.12])
+    modes = reduced_modes(9)
+    sel = compare(Q0, (0.05, 0.0), frozenset(), modes, ObstacleIndex(pts))
+    assert sel.costs[sel.index] == np.nanmin(sel.costs)
+
+
+def test_straight_body_rejects_every_candidate_as_singular():
+    q = np.concatenate([[0.0, 0.0, np.pi], np.zeros(8)])
+    sel = compare(q, (0.05, 0.0), frozenset({9}), reduced_modes(9), ObstacleIndex(None))
+    assert sel.status is Status.NO_FEASIBLE_MODE
+    assert all(r == SINGULAR for r in sel.reasons)
+    assert sel.lifted == frozenset({9})  # the current mode stays
+
+
+def test_ties_break_to_the_lower_index():
+    modes = [frozenset({9}), frozenset({9})]
+    sel = select_mode(Q0, (0.05, 0.0), frozenset(), modes, ObstacleIndex(None), ROBOT,
+                      ControllerParams())
+    assert sel.index == 0 and sel.costs[0] == sel.costs[1]
+
+
+def test_controller_switches_every_dT():
+    ctrl = Controller(ROBOT, ControllerParams(dT=0.5))
+    obstacles = ObstacleIndex(None)
+    switch_times = []
+    q = Q0.copy()
+    for k in range(120):
+        t = k * 0.01
+        res, sel = ctrl.step(t, q, (0.05, 0.0), obstacles, 0.01)
+        if sel is not None:
+            switch_times.append(round(t, 6))
+        q = q + 0.01 * np.concatenate([[0.05, 0.0, 0.0], res.u])
+    assert switch_times == [0.0, 0.5, 1.0]
+    assert ctrl.lifted in ctrl.modes
+
+
+def test_controller_rejects_too_short_robots():
+    with pytest.raises(ValueError, match="n ≥ 4"):
+        Controller(RobotParams(n=3))
