@@ -1,0 +1,286 @@
+"""SimBackend: the wheeled snake on a virtual floor, behind the same :class:`Backend` seam.
+
+Kinematics (paper eq. 1, DESIGN §1–2). The commanded yaw velocities drive the joints
+(saturated per joint at ``yaw_speed_limit`` and stopped at ``±yaw_limit``, as servos do).
+The head velocity ẇ is what the wheels that are *actually* on the floor impose:
+:func:`controller.model.head_velocity_from_joints` solves Ã ẇ = B̃ u over the grounded links
+in the least-squares sense. With a consistent u (e.g. eq. 3) the residual is zero; otherwise
+the wheels slip sideways and the residual n_i·ṗ_i (m/s) is reported in
+:attr:`GroundTruth.slip` and :meth:`health` — never hidden. With fewer than three grounded
+links (or a straight body) ẇ is the minimum-norm solution. Integration is the explicit
+midpoint rule (RK2) on internal substeps (``substep``, default 5 ms: two per 100 Hz control
+tick, and cheaper than 1 ms Euler at better accuracy) independent of the control rate;
+substeps also end at every sensor instant. The joint velocities are piecewise constant
+between writes, as a servo's goal velocity is.
+
+Pitch joints move toward ``psi_ref`` at ``lift_angle / lift_time`` rad/s (so raising a link
+by the lift angle takes ``lift_time``). **Lift rule** (the inverse of
+:func:`controller.modes.pitch_reference`): each joint is UP (ψ ≥ δ(1−ε)), DOWN
+(ψ ≤ −δ(1−ε)), FLAT (|ψ| ≤ εδ) or moving, with δ = ``lift_angle``, ε = 1e-3. Link i is off
+the floor iff, going forward from joint i−1, there is an UP joint with only FLAT joints in
+between, and going backward from joint i the first joint that is not FLAT is DOWN (or there
+is none: the run reaches the tail). Every other wheeled link is grounded, including links
+whose pitch joints are still moving: a link counts as lifted only once lifted.
+
+Time. The backend owns a :class:`~hardware.backend.Clock` (``clock=``). :meth:`read` first
+brings the simulation to ``clock.now()``, so
+
+* *as fast as the CPU allows*: pass a :class:`~hardware.backend.SimClock` (the default) and
+  call :meth:`advance` (dt) — or ``clock.advance(dt)`` — once per control tick;
+* *real time*: pass a :class:`~hardware.backend.WallClock`; each read integrates up to now.
+
+:meth:`step_to` (t) integrates to any later time directly. Sensors fire on their own
+schedules from the configure time: link range sensors every 1/``range_sensor.rate`` s and
+the laser every 1/``laser.rate`` s, each from the state at that instant; :meth:`read`
+returns the latest link readings and the newest scan not yet returned (older unread scans
+are dropped, like a driver that keeps the last frame).
+
+Lifecycle in the simulator: INACTIVE = torque off (yaw velocities zero; the pitch joints
+go limp and the lifted links settle back to the floor at the lift rate); ACTIVE = torque on
+(velocities zeroed on entry, pitch held at its present angle).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from controller.kinematics import link_angles
+from controller.model import constraint_rows, head_velocity_from_joints
+from controller.robot import RobotParams
+
+from ..backend import Backend, Clock, GroundTruth, Health, Measurements, SimClock
+from .field import Field, load_field
+from .sensors import LaserSim, LinkRangeSim
+from .truth import link_clearance
+
+ENCODER_RESOLUTION = 2 * np.pi / 4096
+"""Dynamixel X position resolution (rad/tick): readings are quantised to it."""
+
+SLIP_WARN = 1e-3
+"""Side slip (m/s) above which :meth:`SimBackend.health` reports the wheels slipping."""
+
+
+def lifted_from_pitch(psi: np.ndarray, delta: float, eps: float = 1e-3) -> np.ndarray:
+    """(n−1,) bool, True where wheeled link i = 2..n is off the floor (the lift rule above)."""
+    up, down = psi >= delta * (1 - eps), psi <= -delta * (1 - eps)
+    flat = np.abs(psi) <= delta * eps
+    m = len(psi)
+    lifted = np.zeros(m, dtype=bool)
+    for k in range(m):  # link k+2; joint k (index) is in front of it
+        j = k
+        while j >= 0 and flat[j]:
+            j -= 1
+        if j < 0 or not up[j]:
+            continue
+        j = k + 1
+        while j < m and flat[j]:
+            j += 1
+        lifted[k] = j == m or down[j]
+    return lifted
+
+
+class SimBackend(Backend):
+    """The simulated robot on a field (see the module docstring for model, time and rules).
+
+    Parameters
+    ----------
+    field : a :class:`Field` or a shipped field name / file path (default "A")
+    robot : robot parameters (default :class:`RobotParams`); ``field.phi`` must have n−1 angles
+    seed : seed of the ``numpy.random.Generator`` behind all noise and dropouts
+    clock : time base (default a new :class:`SimClock` at 0)
+    substep : integration step (s)
+    noise : False turns off sensor and encoder noise (tests)
+    encoder_sigma : yaw/pitch encoder noise (rad) before quantisation
+    """
+
+    def __init__(self, field: Field | str = "A", robot: RobotParams | None = None,
+                 seed: int = 0, clock: Clock | None = None, substep: float = 5e-3,
+                 noise: bool = True, encoder_sigma: float = 5e-4):
+        super().__init__()
+        self.field = field if isinstance(field, Field) else load_field(field)
+        self.robot = (robot or RobotParams()).validate()
+        self.n = self.robot.n
+        if len(self.field.phi) != self.n - 1:
+            raise ValueError(f"field '{self.field.name}' robot.phi has {len(self.field.phi)} "
+                             f"angles, the robot needs n−1 = {self.n - 1}")
+        self.clock = clock or SimClock()
+        self.seed, self.substep, self.noise = seed, float(substep), noise
+        self.encoder_sigma = encoder_sigma
+        self._reset_state()
+
+    # ---- public sim-only API ----------------------------------------------------------
+    @property
+    def t(self) -> float:
+        """Simulation time (s)."""
+        return self._t
+
+    @property
+    def q_true(self) -> np.ndarray:
+        return self._q.copy()
+
+    @property
+    def psi_true(self) -> np.ndarray:
+        return self._psi.copy()
+
+    @property
+    def lifted(self) -> frozenset[int]:
+        """Links actually off the floor now."""
+        return frozenset(int(k) + 2 for k in np.flatnonzero(~self._grounded))
+
+    def advance(self, dt: float) -> None:
+        """Advance a :class:`SimClock` by dt (s) and integrate to it."""
+        if not isinstance(self.clock, SimClock):
+            raise TypeError("advance() needs a SimClock; with a wall clock just read()")
+        self.step_to(self.clock.advance(dt))
+
+    def step_to(self, t: float) -> None:
+        """Integrate the true state to time t (s); sensors fire on the way. Earlier t: no-op."""
+        while self._t < t - 1e-12:
+            t_next = min(t, self._next_range, self._next_scan)
+            self._integrate(t_next)
+            if self._t >= self._next_range - 1e-12:
+                self._sample_ranges()
+            if self._t >= self._next_scan - 1e-12:
+                self._sample_scan()
+
+    def obstacle_points(self, spacing: float = 0.02, t: float | None = None,
+                        min_height: float = 0.0) -> np.ndarray:
+        """Oracle obstacle source: (N, 2) points (m, map frame) along every obstacle boundary
+        at time t (default now), at most ``spacing`` apart."""
+        snap = self.field.world.at(self._t if t is None else t)
+        return snap.boundary_points(spacing, min_height)[0]
+
+    def reset(self, field: Field | str | None = None, seed: int | None = None) -> None:
+        """Start over (optionally on another field / seed): back to UNCONFIGURED state values
+        at the current clock time; call configure() and activate() again."""
+        if field is not None:
+            self.field = field if isinstance(field, Field) else load_field(field)
+        if seed is not None:
+            self.seed = seed
+        self._reset_state()
+        from ..backend import BackendState
+        self._state = BackendState.UNCONFIGURED
+
+    # ---- lifecycle hooks ------------------------------------------------------------
+    def _on_configure(self) -> None:
+        self._reset_state()
+
+    def _on_activate(self) -> None:
+        self._torque = True
+        self._u[:] = 0.0
+        self._psi_ref = self._psi.copy()
+
+    def _on_deactivate(self) -> None:
+        self._torque = False
+        self._u[:] = 0.0
+
+    def _on_write(self, u: np.ndarray, psi_ref: np.ndarray) -> None:
+        self.step_to(self.clock.now())
+        self._u, self._psi_ref = u.copy(), psi_ref.copy()
+
+    def _on_stop(self) -> None:
+        self.step_to(self.clock.now())
+        self._u[:] = 0.0
+        self._psi_ref = self._psi.copy()
+
+    def _on_read(self) -> Measurements:
+        self.step_to(self.clock.now())
+        phi, psi = self._encoder(self._q[3:]), self._encoder(self._psi)
+        scan, self._scan = self._scan, None
+        snap = self.field.world.at(self._t)
+        clearance, collisions = link_clearance(self._q, snap, self.robot)
+        slip, self._slip_peak = self._slip_peak, np.zeros(self.n - 1)
+        truth = GroundTruth(q_true=self._q.copy(), psi_true=self._psi.copy(),
+                            lifted=self.lifted, collisions=collisions, clearance=clearance,
+                            slip=slip)
+        self._last_slip = float(np.max(np.abs(slip))) if len(slip) else 0.0
+        return Measurements(t=self._t, phi=phi, psi=psi, ranges=self._ranges.copy(),
+                            ranges_t=self._ranges_t, scan=scan, truth=truth)
+
+    def health(self) -> Health:
+        slip = max(self._last_slip, float(np.max(np.abs(self._slip_peak))))
+        torque = "torque on" if self._torque else "torque off"
+        devices = {"yaw_servos": torque, "pitch_servos": torque, "range_sensors": "ok",
+                   "laser": "ok"}
+        msg = f"simulator on field '{self.field.name}', state {self.state.value}"
+        if slip > SLIP_WARN:
+            msg += f"; wheels slipping sideways (max {slip:.4f} m/s): command inconsistent"
+            devices["wheels"] = f"slipping {slip:.4f} m/s"
+        else:
+            devices["wheels"] = "ok"
+        return Health(ok=self.state.value != "error", message=msg, devices=devices,
+                      metrics={"slip_max": slip, "sim_time": self._t})
+
+    # ---- internals -------------------------------------------------------------------
+    def _reset_state(self) -> None:
+        self.rng = np.random.default_rng(self.seed)
+        self._links = LinkRangeSim(self.robot, self.rng, self.noise)
+        self._laser = LaserSim(self.robot, self.rng, self.noise)
+        self._t = self.clock.now()
+        self._q = self.field.q0.astype(float)
+        self._psi = np.zeros(self.n - 1)
+        self._psi_ref = np.zeros(self.n - 1)
+        self._u = np.zeros(self.n - 1)
+        self._torque = False
+        self._grounded = np.ones(self.n - 1, dtype=bool)
+        self._slip_peak = np.zeros(self.n - 1)
+        self._last_slip = 0.0
+        self._ranges = np.full(len(self._links.mounting), np.nan)
+        self._ranges_t = float("nan")
+        self._scan = None
+        self._next_range = self._next_scan = self._t
+        self._sample_ranges()
+        self._sample_scan()
+
+    def _sample_ranges(self) -> None:
+        self._ranges = self._links.measure(self._q, self.field.world.at(self._t))
+        self._ranges_t = self._t
+        self._next_range += self._links.period
+
+    def _sample_scan(self) -> None:
+        self._scan = self._laser.measure(self._q, self.field.world.at(self._t), self._t)
+        self._next_scan += self._laser.period
+
+    def _encoder(self, angles: np.ndarray) -> np.ndarray:
+        a = angles
+        if self.noise and self.encoder_sigma > 0:
+            a = a + self.rng.normal(0.0, self.encoder_sigma, a.shape)
+        return np.round(a / ENCODER_RESOLUTION) * ENCODER_RESOLUTION
+
+    def _integrate(self, t_end: float) -> None:
+        """Substeps from self._t to t_end (a sensor instant or the target): pitch at its rate
+        limit, yaw and head by the explicit midpoint rule (RK2) on q."""
+        r = self.robot
+        rate = r.lift_angle / r.lift_time
+        psi_goal = self._psi_ref if self._torque else np.zeros(self.n - 1)
+        while self._t < t_end - 1e-12:
+            dt = min(self.substep, t_end - self._t)
+            if np.any(self._psi != psi_goal):
+                self._psi = self._psi + np.clip(psi_goal - self._psi, -rate * dt, rate * dt)
+                self._grounded = ~lifted_from_pitch(self._psi, r.lift_angle)
+            u = self._joint_velocity(self._q[3:])
+            if np.any(u != 0):
+                k1 = self._q_dot(self._q, u)
+                q_mid = self._q + 0.5 * dt * k1
+                k2 = self._q_dot(q_mid, self._joint_velocity(q_mid[3:]))
+                self._q = self._q + dt * k2
+                self._q[3:] = np.clip(self._q[3:], -r.yaw_limit, r.yaw_limit)
+            self._t += dt
+        self._t = max(self._t, t_end)
+
+    def _joint_velocity(self, phi: np.ndarray) -> np.ndarray:
+        """Yaw velocities the servos deliver (rad/s): the command saturated at the speed limit,
+        zero while torque is off and at an angle limit in the direction of the limit."""
+        r = self.robot
+        if not self._torque:
+            return np.zeros(self.n - 1)
+        u = np.clip(self._u, -r.yaw_speed_limit, r.yaw_speed_limit)
+        at_limit = ((phi >= r.yaw_limit) & (u > 0)) | ((phi <= -r.yaw_limit) & (u < 0))
+        return np.where(at_limit, 0.0, u)
+
+    def _q_dot(self, q: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """q̇ (n+2,): ẇ from the grounded wheels (least squares), φ̇ = u; records the slip."""
+        A, B = constraint_rows(link_angles(q), self.robot.l)
+        w_dot, slip = head_velocity_from_joints(A, B, self._grounded, u)
+        np.maximum(self._slip_peak, np.abs(slip), out=self._slip_peak)
+        return np.concatenate([w_dot, u])
