@@ -19,8 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .kinematics import link_angles, link_centers
-from .model import constraint_rows
+from .model import Geometry, geometry
 from .obstacles import ObstacleIndex
 from .params import ControllerParams
 
@@ -42,27 +41,6 @@ class CostTerms:
     """(…, n−1) gradient ∂V/∂φ, when asked for."""
 
 
-def _det3(M: np.ndarray) -> np.ndarray:
-    """Determinant of (..., 3, 3) matrices by the explicit formula (faster than LAPACK here)."""
-    return (M[..., 0, 0] * (M[..., 1, 1] * M[..., 2, 2] - M[..., 1, 2] * M[..., 2, 1])
-            - M[..., 0, 1] * (M[..., 1, 0] * M[..., 2, 2] - M[..., 1, 2] * M[..., 2, 0])
-            + M[..., 0, 2] * (M[..., 1, 0] * M[..., 2, 1] - M[..., 1, 1] * M[..., 2, 0]))
-
-
-def _adj3(M: np.ndarray) -> np.ndarray:
-    """Adjugate of symmetric (..., 3, 3) matrices: M⁻¹ = adj(M) / det(M)."""
-    a, b, c = M[..., 0, 0], M[..., 0, 1], M[..., 0, 2]
-    d, e, f = M[..., 1, 1], M[..., 1, 2], M[..., 2, 2]
-    adj = np.empty_like(M)
-    adj[..., 0, 0] = d * f - e * e
-    adj[..., 0, 1] = adj[..., 1, 0] = c * e - b * f
-    adj[..., 0, 2] = adj[..., 2, 0] = b * e - c * d
-    adj[..., 1, 1] = a * f - c * c
-    adj[..., 1, 2] = adj[..., 2, 1] = b * c - a * e
-    adj[..., 2, 2] = a * d - b * b
-    return adj
-
-
 def f_obstacle(d: np.ndarray, d0: float) -> np.ndarray:
     """f(x) of eq. (9): (x − d_0)² below d_0, else 0."""
     return np.where(d < d0, (d - d0) ** 2, 0.0)
@@ -70,9 +48,8 @@ def f_obstacle(d: np.ndarray, d0: float) -> np.ndarray:
 
 def evaluate(q: np.ndarray, grounded: np.ndarray, obstacles: ObstacleIndex,
              params: ControllerParams, l: float, gradient: bool = True,
-             theta: np.ndarray | None = None, centers: np.ndarray | None = None,
-             rows: tuple[np.ndarray, np.ndarray] | None = None,
-             d_query: float | None = None) -> CostTerms:
+             geom: Geometry | None = None, d_query: float | None = None,
+             head_distance: bool = True) -> CostTerms:
     """V and (optionally) η = ∂V/∂φ for configurations q (..., n+2) and masks (..., n−1).
 
     Parameters
@@ -82,46 +59,47 @@ def evaluate(q: np.ndarray, grounded: np.ndarray, obstacles: ObstacleIndex,
     obstacles : obstacle points (map frame)
     params : weights a_s, a_l, a_o and d_0 (m)
     l : half link length (m)
-    theta, centers, rows : precomputed link angles, centers and (A, B) rows, to share work
+    geom : the geometry of q, when the caller has it already (with ``gradients`` if needed)
     d_query : radius (m) of the nearest-point search; default d_0 (beyond it f = 0 anyway)
+    head_distance : also find d_1 (for display; V_o does not use it), else d_1 = inf
     """
-    q = np.asarray(q, dtype=float)
-    theta = link_angles(q) if theta is None else theta
-    p = link_centers(q, l, theta) if centers is None else centers
-    if rows is None or (gradient and len(rows) < 3):
-        rows = constraint_rows(theta, l, gradients=gradient)
-    A = rows[0]
+    if geom is None or (gradient and geom.dA is None):
+        geom = geometry(q, l, gradients=gradient)
+    A, p = geom.A, geom.p
     g = grounded.astype(float)
 
     # V_s (eq. 10): M = ÃᵀÃ = Σ over grounded rows of a_iᵀ a_i.
     Ag = A * g[..., None]
     M = np.einsum("...ri,...rj->...ij", Ag, A)
-    det = _det3(M)
+    det = np.linalg.det(M)
     with np.errstate(divide="ignore"):
         V_s = np.where(det > 0, 1.0 / det, np.inf)
 
     # V_l (eq. 10)
-    phi = q[..., 3:]
+    phi = geom.q[..., 3:]
     V_l = np.sum(phi**4, axis=-1)
 
     # V_o (eq. 9): links 2..n only.
     radius = params.d0 if d_query is None else max(d_query, params.d0)
-    d, o = obstacles.nearest(p, max_distance=radius)
-    V_o = np.sum(f_obstacle(d[..., 1:], params.d0), axis=-1)
+    d_body, o_body = obstacles.nearest(p[..., 1:, :], max_distance=radius)
+    d_head = (obstacles.nearest(p[..., 0, :], max_distance=radius)[0] if head_distance
+              else np.full(d_body.shape[:-1], np.inf))
+    d = np.concatenate([d_head[..., None], d_body], axis=-1)
+    V_o = np.sum(f_obstacle(d_body, params.d0), axis=-1)
 
     V = params.a_s * V_s + params.a_l * V_l + params.a_o * V_o
     terms = CostTerms(V=V, V_s=V_s, V_l=V_l, V_o=V_o, det=det, d=d)
     if gradient:
-        terms.eta = (params.a_s * _grad_Vs(rows[2], Ag, M, det, V_s)
+        terms.eta = (params.a_s * _grad_Vs(geom.dA, Ag, M, det, V_s)
                      + params.a_l * 4.0 * phi**3
-                     + params.a_o * _grad_Vo(theta, p, d, o, params.d0, l))
+                     + params.a_o * _grad_Vo(geom, d_body, o_body, params.d0, l))
     return terms
 
 
 def _grad_Vs(dA, Ag, M, det, V_s):
     """∂V_s/∂φ_k = −V_s tr(M⁻¹ ∂M/∂φ_k) = −2 V_s Σ_i g_i (a_i M⁻¹) · ∂a_i/∂φ_k."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        Minv = _adj3(M) / det[..., None, None]
+    regular = det > 0
+    Minv = np.linalg.inv(np.where(regular[..., None, None], M, np.eye(3)))
     Z = np.einsum("...ri,...ij->...rj", Ag, Minv)  # g_i a_i M⁻¹, (..., n−1, 3)
     tr = np.einsum("...rj,...rjk->...k", Z, dA)
     with np.errstate(invalid="ignore", over="ignore"):
@@ -129,17 +107,15 @@ def _grad_Vs(dA, Ag, M, det, V_s):
     return np.where(np.isfinite(grad), grad, 0.0)
 
 
-def _grad_Vo(theta, p, d, o, d0, l):
+def _grad_Vo(geom, d_body, o_body, d0, l):
     """∂V_o/∂φ_k = Σ_{i ≥ k+1} f'(d_i) (p_i − o_i)/d_i · ∂p_i/∂φ_k, with
-    ∂p_i/∂φ_k = 2l Σ_{m=k+1}^{i} e⊥_m − l e⊥_i (e⊥ = (−sin θ, cos θ)), summed in O(n)."""
-    active = d < d0
-    active[..., 0] = False  # f(d_1) is not in V_o
+    ∂p_i/∂φ_k = 2l Σ_{m=k+1}^{i} e⊥_m − l e⊥_i (e⊥ = (−sin θ, cos θ)), summed in O(n).
+
+    Only links 2..n enter (f(d_1) is not in V_o), so the sums run over those rows."""
     with np.errstate(invalid="ignore", divide="ignore"):
-        unit = (p - o) / d[..., None]
-    G = np.where(active[..., None], 2.0 * (d - d0)[..., None] * unit, 0.0)  # (..., n, 2)
-    G = np.where(np.isfinite(G), G, 0.0)
-    e_perp = np.stack([-np.sin(theta), np.cos(theta)], axis=-1)
+        G = (2.0 * (d_body - d0) / d_body)[..., None] * (geom.p[..., 1:, :] - o_body)
+    G = np.where((d_body < d0)[..., None] & np.isfinite(G), G, 0.0)  # (..., n−1, 2)
+    e_perp = geom.normals[..., 1:, :]
     R = np.cumsum(G[..., ::-1, :], axis=-2)[..., ::-1, :]  # R_m = Σ_{i ≥ m} G_i
-    h = 2.0 * l * np.sum(e_perp * R, axis=-1) - l * np.sum(G * e_perp, axis=-1)  # (..., n)
-    eta = np.cumsum(h[..., ::-1], axis=-1)[..., ::-1]  # Σ_{m ≥ k+1} h_m at index k+1
-    return eta[..., 1:]
+    h = 2.0 * l * np.sum(e_perp * R, axis=-1) - l * np.sum(G * e_perp, axis=-1)  # (..., n−1)
+    return np.cumsum(h[..., ::-1], axis=-1)[..., ::-1]  # η_o[k] = Σ_{m ≥ k+1} h_m

@@ -77,6 +77,8 @@ def head_velocity_desired(theta1: np.ndarray | float, v_t: float, v_r: float) ->
     v_r : rotational speed (rad/s)
     """
     theta1 = np.asarray(theta1, dtype=float)
-    return np.stack(
-        [v_t * np.cos(theta1 - np.pi), v_t * np.sin(theta1 - np.pi),
-         np.broadcast_to(np.asarray(v_r, dtype=float), theta1.shape)], axis=-1)
+    out = np.empty(theta1.shape + (3,))
+    out[..., 0] = -v_t * np.cos(theta1)  # cos(θ_1 − π) = −cos θ_1
+    out[..., 1] = -v_t * np.sin(theta1)
+    out[..., 2] = v_r
+    return out

@@ -20,6 +20,7 @@ The batched functions return the rows of *all* wheeled links (links 2..n) togeth
 from __future__ import annotations
 
 from collections.abc import Iterable
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -34,8 +35,8 @@ def _link_weights(n: int, l: float) -> np.ndarray:
     return w
 
 
-def constraint_rows(theta: np.ndarray, l: float,
-                    gradients: bool = False) -> tuple[np.ndarray, ...]:
+def constraint_rows(theta: np.ndarray, l: float, gradients: bool = False,
+                    cos_sin: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, ...]:
     """Rows a_i, b_i of every wheeled link i = 2..n (eq. 1), and optionally ∂a_i/∂φ_k.
 
     Parameters
@@ -43,6 +44,7 @@ def constraint_rows(theta: np.ndarray, l: float,
     theta : (..., n) absolute link angles (rad)
     l : half link length (m)
     gradients : also return dA = ∂a_i/∂φ_k (w held fixed), see below
+    cos_sin : (cos θ, sin θ) when the caller has them
 
     Returns
     -------
@@ -63,7 +65,8 @@ def constraint_rows(theta: np.ndarray, l: float,
     S = np.cumsum(L[..., :0:-1], axis=-1)[..., ::-1]  # Σ_{J ≥ K+1} L[I, J]
     B = np.where(strict[:, : n - 1], -(l + 2.0 * l * S), 0.0)
     c = -B[..., 0] + l * C[..., 0]  # third entry of a_i
-    sin_i, cos_i = np.sin(theta[..., 1:]), np.cos(theta[..., 1:])
+    cos_t, sin_t = (np.cos(theta), np.sin(theta)) if cos_sin is None else cos_sin
+    sin_i, cos_i = sin_t[..., 1:], cos_t[..., 1:]
     A = np.stack([-sin_i, cos_i, c], axis=-1)
     if not gradients:
         return A, B
@@ -82,6 +85,37 @@ _STRICT: dict[int, np.ndarray] = {}
 def constraint_row_gradients(theta: np.ndarray, l: float) -> np.ndarray:
     """∂a_i/∂φ_k for every wheeled link, shape (..., n−1, 3, n−1); see :func:`constraint_rows`."""
     return constraint_rows(theta, l, gradients=True)[2]
+
+
+@dataclass
+class Geometry:
+    """What the cost, the joint law and the stability tests need of a batch of q, computed once.
+
+    Shapes: q (..., n+2); theta, cos, sin (..., n); p, normals (..., n, 2) (m); A (..., n−1, 3);
+    B (..., n−1, n−1); dA (..., n−1, 3, n−1) or None.
+    """
+
+    q: np.ndarray
+    theta: np.ndarray
+    cos: np.ndarray
+    sin: np.ndarray
+    p: np.ndarray
+    normals: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    dA: np.ndarray | None
+
+
+def geometry(q: np.ndarray, l: float, gradients: bool = False) -> Geometry:
+    """Link angles, centers, side normals n_i and the rows of eq. (1) for q (..., n+2)."""
+    q = np.asarray(q, dtype=float)
+    theta = link_angles(q)
+    c, s = np.cos(theta), np.sin(theta)
+    steps = l * np.stack([c[..., :-1] + c[..., 1:], s[..., :-1] + s[..., 1:]], axis=-1)
+    p = np.concatenate([q[..., None, 0:2], q[..., None, 0:2] + np.cumsum(steps, axis=-2)], axis=-2)
+    rows = constraint_rows(theta, l, gradients, cos_sin=(c, s))
+    return Geometry(q, theta, c, s, p, np.stack([-s, c], axis=-1), rows[0], rows[1],
+                    rows[2] if gradients else None)
 
 
 def grounded_mask(modes: Iterable[frozenset[int]], n: int) -> np.ndarray:

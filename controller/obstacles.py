@@ -29,6 +29,8 @@ class ObstacleIndex:
         pts = pts[np.all(np.isfinite(pts), axis=1)]
         self.points_map = pts
         self._tree = cKDTree(pts) if len(pts) else None
+        # cKDTree reports a miss as index N: one extra NaN row turns misses into NaN points.
+        self._lookup = np.concatenate([pts, np.full((1, 2), np.nan)])
 
     def __len__(self) -> int:
         return len(self.points_map)
@@ -37,17 +39,19 @@ class ObstacleIndex:
         """Distances and nearest points for query points p (..., 2).
 
         Returns ``d`` (...) in m and ``o`` (..., 2). Where no point lies within
-        ``max_distance`` (or there are no points) ``d`` is inf and ``o`` is NaN.
+        ``max_distance`` (or there are no points, or p is not finite) ``d`` is inf and ``o``
+        is NaN.
         """
         p = np.asarray(p, dtype=float)
+        if self._tree is None:
+            return np.full(p.shape[:-1], np.inf), np.full(p.shape, np.nan)
         flat = p.reshape(-1, 2)
-        d = np.full(len(flat), np.inf)
-        o = np.full((len(flat), 2), np.nan)
-        ok = np.all(np.isfinite(flat), axis=1)
-        if self._tree is not None and ok.any():
-            dist, idx = self._tree.query(flat[ok], k=1, distance_upper_bound=max_distance)
-            hit = np.isfinite(dist)
-            rows = np.flatnonzero(ok)[hit]
-            d[rows] = dist[hit]
-            o[rows] = self.points_map[idx[hit]]
-        return d.reshape(p.shape[:-1]), o.reshape(p.shape)
+        if np.isfinite(flat).all():
+            d, idx = self._tree.query(flat, k=1, distance_upper_bound=max_distance)
+        else:
+            ok = np.isfinite(flat).all(axis=1)
+            d = np.full(len(flat), np.inf)
+            idx = np.full(len(flat), len(self.points_map))
+            if ok.any():
+                d[ok], idx[ok] = self._tree.query(flat[ok], k=1, distance_upper_bound=max_distance)
+        return d.reshape(p.shape[:-1]), self._lookup[idx].reshape(p.shape)

@@ -29,7 +29,7 @@ from scipy.spatial import ConvexHull
 from .cost import evaluate, f_obstacle
 from .joint_law import joint_velocity, joint_velocity_pinv
 from .kinematics import center_of_gravity, head_velocity_desired, link_angles, link_centers
-from .model import constraint_matrices, constraint_rows, grounded_mask
+from .model import constraint_matrices, geometry, grounded_mask
 from .obstacles import ObstacleIndex
 from .params import ControllerParams
 from .robot import RobotParams
@@ -93,32 +93,27 @@ def select_mode(q: np.ndarray, cmd: tuple[float, float], current: frozenset[int]
     reason = np.zeros(M, dtype=np.int8)  # 0 feasible, else code
     codes = {1: UNSTABLE_SWITCH, 2: UNSTABLE, 3: SINGULAR, 4: JOINT_LIMIT}
 
-    # (7): C_G(t_k) inside the polygon of the links grounded before and after the switch.
-    theta0 = link_angles(q)
-    p0 = link_centers(q, l, theta0)
-    ok7 = inside_support(center_of_gravity(p0, masses), support_points(p0, theta0, robot.b),
-                         support_mask(g & g_prev))
-    reason[~ok7] = 1
-
     Q = np.repeat(np.asarray(q, dtype=float)[None, :], M, axis=0)
+    support = support_mask(g)
     integral = np.zeros(M)
     for j in range(params.steps + 1):
-        theta = link_angles(Q)
-        p = link_centers(Q, l, theta)
-        rows = constraint_rows(theta, l, gradients=j < params.steps)
-        terms = evaluate(Q, g, obstacles, params, l, gradient=j < params.steps,
-                         theta=theta, centers=p, rows=rows)
-        ok8 = inside_support(center_of_gravity(p, masses), support_points(p, theta, robot.b),
-                             support_mask(g))
-        reason[(reason == 0) & ~ok8] = 2
+        last = j == params.steps
+        geom = geometry(Q, l, gradients=not last)
+        terms = evaluate(Q, g, obstacles, params, l, gradient=not last, geom=geom,
+                         head_distance=False)
+        cog = center_of_gravity(geom.p, masses)
+        points = support_points(geom.p, geom.normals, robot.b)
+        if j == 0:
+            # (7): C_G(t_k) inside the polygon of the links grounded before and after the switch.
+            reason[~inside_support(cog, points, support_mask(g & g_prev))] = 1
+        reason[(reason == 0) & ~inside_support(cog, points, support)] = 2
         reason[(reason == 0) & ~(terms.det > params.det_min)] = 3
         reason[(reason == 0) & np.any(np.abs(Q[:, 3:]) > robot.yaw_limit, axis=1)] = 4
-        weight = 0.5 if j in (0, params.steps) else 1.0
-        integral += weight * h * np.where(np.isfinite(terms.V), terms.V, 0.0)
-        if j == params.steps:
+        integral += (0.5 if j == 0 or last else 1.0) * h * np.where(np.isfinite(terms.V), terms.V, 0.0)
+        if last:
             break
         w_dot_d = head_velocity_desired(Q[:, 2], cmd[0], cmd[1])
-        u = joint_velocity(rows[0], rows[1], g, w_dot_d, terms.eta, params.alpha)
+        u = joint_velocity(geom.A, geom.B, g, w_dot_d, terms.eta, params.alpha)
         live = (reason == 0)[:, None]  # rejected candidates stop moving
         Q = Q + np.where(live, h * np.concatenate([w_dot_d, u], axis=1), 0.0)
 

@@ -17,9 +17,12 @@ from .kinematics import center_of_gravity, link_angles, link_centers, side_norma
 from .robot import RobotParams
 
 
-def support_points(centers: np.ndarray, theta: np.ndarray, b: float) -> np.ndarray:
-    """Support points (..., 1 + 2(n−1), 2): the caster p_1, then left/right wheels of 2..n."""
-    nrm = side_normals(theta[..., 1:])
+def support_points(centers: np.ndarray, normals: np.ndarray, b: float) -> np.ndarray:
+    """Support points (..., 1 + 2(n−1), 2): the caster p_1, then left/right wheels of 2..n.
+
+    ``centers`` and ``normals`` (the side normals n_i) are (..., n, 2); ``b`` half tread (m).
+    """
+    nrm = normals[..., 1:, :]
     left = centers[..., 1:, :] + b * nrm
     right = centers[..., 1:, :] - b * nrm
     wheels = np.stack([left, right], axis=-2).reshape(centers.shape[:-2] + (-1, 2))
@@ -50,4 +53,4 @@ def is_statically_stable(q: np.ndarray, grounded: np.ndarray, robot: RobotParams
     theta = link_angles(q)
     p = link_centers(q, robot.l, theta)
     cog = center_of_gravity(p, np.asarray(robot.mass_vector()))
-    return inside_support(cog, support_points(p, theta, robot.b), support_mask(grounded))
+    return inside_support(cog, support_points(p, side_normals(theta), robot.b), support_mask(grounded))

@@ -15,8 +15,8 @@ import numpy as np
 
 from .cost import CostTerms, evaluate
 from .joint_law import apply_limits, joint_velocity
-from .kinematics import head_velocity_desired, link_angles, link_centers
-from .model import constraint_rows, grounded_mask
+from .kinematics import head_velocity_desired
+from .model import geometry, grounded_mask
 from .modes import mode_set, pitch_reference
 from .obstacles import ObstacleIndex
 from .params import ControllerParams
@@ -61,12 +61,10 @@ def joint_step(q: np.ndarray, lifted: frozenset[int], cmd: tuple[float, float],
         terms = CostTerms(V=nan, V_s=nan, V_l=nan, V_o=nan, det=nan, d=np.full(n, np.inf))
         return StepResult(zero, psi_ref, lifted, terms, Status.BAD_INPUT)
     g = grounded_mask([lifted], n)[0]
-    theta = link_angles(q)
-    rows = constraint_rows(theta, robot.l)
-    terms = evaluate(q, g, obstacles, params, robot.l, theta=theta,
-                     centers=link_centers(q, robot.l, theta), rows=rows, d_query=DISPLAY_RANGE)
+    geom = geometry(q, robot.l, gradients=True)
+    terms = evaluate(q, g, obstacles, params, robot.l, geom=geom, d_query=DISPLAY_RANGE)
     w_dot_d = head_velocity_desired(q[2], cmd[0], cmd[1])
-    u = joint_velocity(rows[0], rows[1], g, w_dot_d, terms.eta, params.alpha)
+    u = joint_velocity(geom.A, geom.B, g, w_dot_d, terms.eta, params.alpha)
     u, status, joints = apply_limits(u, q[3:], dt, robot.yaw_limit, robot.yaw_speed_limit)
     if status is not Status.BAD_INPUT and not terms.det > params.det_min:
         status = Status.SINGULAR  # the most important thing to tell the operator

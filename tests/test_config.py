@@ -65,3 +65,9 @@ def test_params_reject_unknown_and_bad_values():
         ControllerParams().updated(mode_set="all")
     assert ControllerParams().updated(a_o=0).a_o == 0.0
     assert RobotParams().validate().n == 9
+
+
+def test_shipped_config_equals_the_defaults():
+    from pathlib import Path
+    shipped = load_robot(Path(__file__).resolve().parents[1] / "configs" / "robot.toml")
+    assert shipped == RobotParams()

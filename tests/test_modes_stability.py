@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
 
-from controller.kinematics import link_angles, link_centers
+from controller.kinematics import link_angles, link_centers, side_normals
 from controller.model import grounded_mask
 from controller.modes import full_modes, mode_set, pitch_reference, reduced_modes
 from controller.robot import RobotParams
@@ -84,7 +84,7 @@ def test_fig3_like_cases():
 def test_support_points_are_wheels_and_caster():
     robot = RobotParams()
     q = _straight()
-    pts = support_points(link_centers(q, robot.l), link_angles(q), robot.b)
+    pts = support_points(link_centers(q, robot.l), side_normals(link_angles(q)), robot.b)
     assert pts.shape == (17, 2)
     np.testing.assert_allclose(pts[0], [0, 0])
     np.testing.assert_allclose(np.abs(pts[1:, 1]), robot.b)

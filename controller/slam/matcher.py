@@ -138,8 +138,36 @@ def match_level(level: GridLevel, pose_world: np.ndarray, points_base: np.ndarra
     return level.pose_cell_to_world(pose), H, float(m.mean()) if len(m) else 0.0, taken
 
 
+def search_rotation(level: GridLevel, pose_world: np.ndarray, points_base: np.ndarray,
+                    half_width: float, step: float) -> np.ndarray:
+    """Best heading of ``pose_world`` among ``θ + k·step``, ``|k·step| ≤ half_width`` (rad).
+
+    A brute-force pre-step, not in hector: Gauss–Newton only converges within about a cell of the
+    coarsest level, which a fast turn with a poor odometry heading (a few degrees at 20 m
+    ranges) exceeds. All candidate headings are scored at once by ``Σ(1 − M)²`` on ``level``; the
+    guess itself is kept unless another heading is strictly better.
+    """
+    if half_width <= 0 or step <= 0 or len(points_base) == 0:
+        return np.asarray(pose_world, dtype=float).copy()
+    k = int(half_width / step)
+    offsets = step * np.concatenate(([0], np.arange(-k, k + 1)))
+    pose = level.pose_world_to_cell(pose_world)
+    th = pose[2] + offsets
+    pts = points_base / level.resolution
+    c, s = np.cos(th)[:, None], np.sin(th)[:, None]
+    x = c * pts[:, 0] - s * pts[:, 1] + pose[0]
+    y = s * pts[:, 0] + c * pts[:, 1] + pose[1]
+    m, _, _ = interpolate(level.prob, x.ravel(), y.ravel())
+    cost = ((1.0 - m.reshape(x.shape)) ** 2).sum(axis=1)
+    best = int(np.argmin(cost))
+    out = np.asarray(pose_world, dtype=float).copy()
+    out[2] += offsets[best]
+    return out
+
+
 def match(grid_map: MultiResolutionMap, pose_world: np.ndarray, points_base: np.ndarray,
-          coarse_steps: int = 4, fine_steps: int = 6) -> MatchResult:
+          coarse_steps: int = 10, fine_steps: int = 10, search_half_width: float = 0.0,
+          search_step: float = np.deg2rad(1.0)) -> MatchResult:
     """Match a scan against all levels, coarse to fine (hector ``MapRepMultiMap::matchData``).
 
     Parameters
@@ -148,10 +176,14 @@ def match(grid_map: MultiResolutionMap, pose_world: np.ndarray, points_base: np.
     pose_world : initial guess (x m, y m, θ rad) of the base in the map frame.
     points_base : scan end points in the base frame in m, shape (N, 2).
     coarse_steps, fine_steps : maximum Gauss–Newton steps per coarse level / on the finest level.
+    search_half_width, search_step : optional heading search on the coarsest level before
+        Gauss–Newton (rad; 0 = off, as in hector), see ``search_rotation``.
     """
     pose = np.asarray(pose_world, dtype=float).copy()
     if len(points_base) == 0:
         return MatchResult(pose, np.zeros((3, 3)), 0.0, 0)
+    pose = search_rotation(grid_map.levels[-1], pose, points_base, search_half_width,
+                           search_step)
     H = np.zeros((3, 3))
     score = 0.0
     total = 0

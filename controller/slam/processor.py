@@ -125,7 +125,9 @@ class SlamConfig:
     laser_max_dist : longer beams are dropped, m (hector 30); the scan's range_max also applies.
     laser_pose_base : (x m, y m, θ rad) of the laser in the base frame.
     p_free, p_occ : cell update probabilities (DESIGN §5: 0.4 / 0.9).
-    coarse_steps, fine_steps : Gauss–Newton steps per coarse level / on the finest level.
+    coarse_steps, fine_steps : Gauss–Newton steps per coarse level / on the finest level
+        (hector uses 1 + 3 and 1 + 5 fixed steps; ours stop early when converged).
+    search_half_width, search_step : heading search before matching, rad (0 = off).
     center_world : world position (m) of the map centre (the first pose is the world origin).
     """
 
@@ -139,8 +141,10 @@ class SlamConfig:
     laser_pose_base: tuple[float, float, float] = (0.0, 0.0, 0.0)
     p_free: float = 0.4
     p_occ: float = 0.9
-    coarse_steps: int = 4
-    fine_steps: int = 6
+    coarse_steps: int = 10
+    fine_steps: int = 10
+    search_half_width: float = 0.0
+    search_step: float = 0.0175
     center_world: tuple[float, float] = (0.0, 0.0)
 
 
@@ -202,7 +206,8 @@ class SlamProcessor:
         if self._last_update_pose is None:
             pose = guess.copy()
         else:
-            result = match(self.map, guess, points_base, cfg.coarse_steps, cfg.fine_steps)
+            result = match(self.map, guess, points_base, cfg.coarse_steps, cfg.fine_steps,
+                           cfg.search_half_width, cfg.search_step)
             pose = result.pose_world
         self.pose_world = pose
         updated = False
