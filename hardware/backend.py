@@ -43,7 +43,7 @@ class LifecycleError(RuntimeError):
     activate). The message names the call and the current state."""
 
 
-class BackendState(str, enum.Enum):
+class BackendState(enum.StrEnum):
     UNCONFIGURED = "unconfigured"
     INACTIVE = "inactive"
     ACTIVE = "active"
@@ -96,13 +96,17 @@ class GroundTruth:
     lifted: frozenset[int]
     """Link numbers actually off the floor now (see the simulator's lift rule)."""
     collisions: list[Collision]
-    """Links whose body rectangle overlaps an obstacle now."""
+    """Links whose body rectangle overlaps an obstacle (at ``clearance_t``)."""
     clearance: np.ndarray
     """(n,) true distance (m) from each link body rectangle to the nearest obstacle (0 when
-    colliding, inf when there is none)."""
+    colliding, inf when there is none), at ``clearance_t``."""
+    clearance_t: float
+    """Time (s) of the latest clearance/collision evaluation (may lag ``t`` by one truth
+    period)."""
     slip: np.ndarray
-    """(n−1,) side-slip velocity n_i·ṗ_i (m/s) of wheeled links 2..n over the last step
-    (0 for lifted links): nonzero when the commanded u is inconsistent with Ã ẇ = B̃ u."""
+    """(n−1,) largest side-slip speed |n_i·ṗ_i| (m/s) of wheeled links 2..n over the
+    integration steps since the previous read (0 for lifted links): nonzero when the
+    commanded u is inconsistent with Ã ẇ = B̃ u of the links actually grounded."""
 
 
 @dataclass(frozen=True)

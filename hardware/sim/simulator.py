@@ -31,7 +31,8 @@ brings the simulation to ``clock.now()``, so
 
 :meth:`step_to` (t) integrates to any later time directly. Sensors fire on their own
 schedules from the configure time: link range sensors every 1/``range_sensor.rate`` s and
-the laser every 1/``laser.rate`` s, each from the state at that instant; :meth:`read`
+the laser every 1/``laser.rate`` s, and the clearance/collision ground truth every
+1/``truth_rate`` s, each from the state at that instant; :meth:`read`
 returns the latest link readings and the newest scan not yet returned (older unread scans
 are dropped, like a driver that keeps the last frame).
 
@@ -91,11 +92,13 @@ class SimBackend(Backend):
     substep : integration step (s)
     noise : False turns off sensor and encoder noise (tests)
     encoder_sigma : yaw/pitch encoder noise (rad) before quantisation
+    truth_rate : rate (Hz) of the clearance/collision ground truth (0.4 ms each): at
+        0.05 m/s the body moves 1 mm between samples at the default 50 Hz
     """
 
     def __init__(self, field: Field | str = "A", robot: RobotParams | None = None,
                  seed: int = 0, clock: Clock | None = None, substep: float = 5e-3,
-                 noise: bool = True, encoder_sigma: float = 5e-4):
+                 noise: bool = True, encoder_sigma: float = 5e-4, truth_rate: float = 50.0):
         super().__init__()
         self.field = field if isinstance(field, Field) else load_field(field)
         self.robot = (robot or RobotParams()).validate()
@@ -105,7 +108,7 @@ class SimBackend(Backend):
                              f"angles, the robot needs n−1 = {self.n - 1}")
         self.clock = clock or SimClock()
         self.seed, self.substep, self.noise = seed, float(substep), noise
-        self.encoder_sigma = encoder_sigma
+        self.encoder_sigma, self.truth_rate = encoder_sigma, float(truth_rate)
         self._reset_state()
 
     # ---- public sim-only API ----------------------------------------------------------
@@ -136,8 +139,10 @@ class SimBackend(Backend):
     def step_to(self, t: float) -> None:
         """Integrate the true state to time t (s); sensors fire on the way. Earlier t: no-op."""
         while self._t < t - 1e-12:
-            t_next = min(t, self._next_range, self._next_scan)
+            t_next = min(t, self._next_range, self._next_scan, self._next_truth)
             self._integrate(t_next)
+            if self._t >= self._next_truth - 1e-12:
+                self._sample_truth()
             if self._t >= self._next_range - 1e-12:
                 self._sample_ranges()
             if self._t >= self._next_scan - 1e-12:
@@ -187,11 +192,10 @@ class SimBackend(Backend):
         self.step_to(self.clock.now())
         phi, psi = self._encoder(self._q[3:]), self._encoder(self._psi)
         scan, self._scan = self._scan, None
-        snap = self.field.world.at(self._t)
-        clearance, collisions = link_clearance(self._q, snap, self.robot)
         slip, self._slip_peak = self._slip_peak, np.zeros(self.n - 1)
         truth = GroundTruth(q_true=self._q.copy(), psi_true=self._psi.copy(),
-                            lifted=self.lifted, collisions=collisions, clearance=clearance,
+                            lifted=self.lifted, collisions=list(self._collisions),
+                            clearance=self._clearance.copy(), clearance_t=self._truth_t,
                             slip=slip)
         self._last_slip = float(np.max(np.abs(slip))) if len(slip) else 0.0
         return Measurements(t=self._t, phi=phi, psi=psi, ranges=self._ranges.copy(),
@@ -228,7 +232,8 @@ class SimBackend(Backend):
         self._ranges = np.full(len(self._links.mounting), np.nan)
         self._ranges_t = float("nan")
         self._scan = None
-        self._next_range = self._next_scan = self._t
+        self._next_range = self._next_scan = self._next_truth = self._t
+        self._sample_truth()
         self._sample_ranges()
         self._sample_scan()
 
@@ -236,6 +241,12 @@ class SimBackend(Backend):
         self._ranges = self._links.measure(self._q, self.field.world.at(self._t))
         self._ranges_t = self._t
         self._next_range += self._links.period
+
+    def _sample_truth(self) -> None:
+        snap = self.field.world.at(self._t)
+        self._clearance, self._collisions = link_clearance(self._q, snap, self.robot)
+        self._truth_t = self._t
+        self._next_truth += 1.0 / self.truth_rate
 
     def _sample_scan(self) -> None:
         self._scan = self._laser.measure(self._q, self.field.world.at(self._t), self._t)
