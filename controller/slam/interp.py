@@ -45,20 +45,22 @@ def interpolate(grid: np.ndarray, x: np.ndarray, y: np.ndarray
     fy = y - y0f
     x0 = x0f.astype(np.int64)
     y0 = y0f.astype(np.int64)
-    valid = (x0 >= 0) & (x0 < nx - 1) & (y0 >= 0) & (y0 < ny - 1)
-    i00 = np.where(valid, y0 * nx + x0, 0)
+    # negative indices wrap to huge unsigned values: one comparison per axis tests both bounds
+    valid = (x0.view(np.uint64) < nx - 1) & (y0.view(np.uint64) < ny - 1)
+    i00 = y0 * nx + x0
+    i00[~valid] = 0
     flat = grid.reshape(-1)
-    m00 = flat[i00]
-    m10 = flat[i00 + 1]
-    m01 = flat[i00 + nx]
-    m11 = flat[i00 + nx + 1]
-    gx_ = 1.0 - fx
-    gy_ = 1.0 - fy
+    m00 = flat.take(i00)
+    m10 = flat.take(i00 + 1)
+    m01 = flat.take(i00 + nx)
+    m11 = flat.take(i00 + (nx + 1))
     a = m10 - m00
     b = m11 - m01
     low = m00 + fx * a
-    high = m01 + fx * b
-    value = low + fy * (high - low)
-    dx = gy_ * a + fy * b
-    dy = gx_ * (m01 - m00) + fx * (m11 - m10)
-    return value * valid, dx * valid, dy * valid
+    value = low + fy * (m01 + fx * b - low)
+    dx = a + fy * (b - a)
+    dy = (m01 - m00) + fx * (b - a)
+    value[~valid] = 0.0
+    dx[~valid] = 0.0
+    dy[~valid] = 0.0
+    return value, dx, dy

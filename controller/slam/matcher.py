@@ -101,7 +101,7 @@ def gauss_newton_step(prob: np.ndarray, pose_cell: np.ndarray, points_cell: np.n
 
 
 def match_level(level: GridLevel, pose_world: np.ndarray, points_base: np.ndarray,
-                steps: int, tol_cell: float = 1e-3, tol_rad: float = 1e-4,
+                steps: int, tol_cell: float = 0.01, tol_rad: float = 5e-4,
                 max_rotation_step: float = 0.2, max_halvings: int = 3
                 ) -> tuple[np.ndarray, np.ndarray, float, int]:
     """Gauss–Newton on one level with a backtracking step control.

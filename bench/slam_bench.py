@@ -1,0 +1,188 @@
+"""SLAM benchmark (DESIGN §11: one 1081-beam scan, match + map update, ≤ 5 ms median).
+
+Scene: a UTM-30LX-like laser (1081 beams over 270°, σ = 0.01 m) driving along a narrow,
+bending path (0.5 m wide, 6 m long, boxes on the sides) inside a 6 m × 5 m room, with
+hector_mapping's map defaults (0.025 m, 1024 cells, 3 levels). The map is first built from
+the path's scans; then every timed call does what one scan costs when the pose passed the
+update threshold: a full coarse-to-fine match (``controller.slam.matcher.match``) **and** a map
+update by ray casting into all three levels (``MultiResolutionMap.update_by_scan``).
+
+The baseline does the same work with a plain per-beam Python loop (bilinear lookup and
+Gauss–Newton sums beam by beam, Bresenham per beam and cell), same steps and levels.
+
+``python -m bench.slam_bench`` prints the figures.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from controller.slam import LaserScan, SlamConfig, SlamProcessor, match
+from controller.slam.processor import compose
+
+N_BEAMS = 1081
+FOV = np.deg2rad(270.0)
+
+
+def world_segments() -> np.ndarray:
+    """Wall segments (M, 4) as x0 y0 x1 y1 in m: a room, a bending path and boxes."""
+    segs = []
+
+    def poly(pts, closed=True):
+        pts = np.asarray(pts, dtype=float)
+        n = len(pts) if closed else len(pts) - 1
+        for i in range(n):
+            segs.append([*pts[i], *pts[(i + 1) % len(pts)]])
+
+    poly([[-1.0, -2.5], [5.0, -2.5], [5.0, 2.5], [-1.0, 2.5]])                  # room
+    poly([[-0.5, -0.25], [1.5, -0.25], [2.5, -1.0], [4.5, -1.0]], closed=False)  # path, right
+    poly([[-0.5, 0.25], [1.7, 0.25], [2.7, -0.5], [4.5, -0.5]], closed=False)    # path, left
+    for cx, cy, h in ((0.5, 1.2, 0.3), (3.2, 1.0, 0.4), (1.0, -1.5, 0.25), (4.0, -1.8, 0.2)):
+        poly([[cx - h, cy - h], [cx + h, cy - h], [cx + h, cy + h], [cx - h, cy + h]])
+    return np.array(segs)
+
+
+def cast(pose_world: np.ndarray, angles: np.ndarray, segs: np.ndarray, rng=None,
+         sigma: float = 0.01, range_max: float = 30.0) -> np.ndarray:
+    """Ranges (m) of beams from ``pose_world`` against segments, vectorised; inf on no hit."""
+    x, y, th = pose_world
+    d = np.stack((np.cos(angles + th), np.sin(angles + th)), axis=1)   # (N, 2)
+    p0 = segs[:, :2]
+    e = segs[:, 2:] - p0                                                # (M, 2)
+    w = p0 - np.array([x, y])                                           # (M, 2)
+    den = d[:, None, 0] * e[None, :, 1] - d[:, None, 1] * e[None, :, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (w[None, :, 0] * e[None, :, 1] - w[None, :, 1] * e[None, :, 0]) / den
+        u = (w[None, :, 0] * d[:, None, 1] - w[None, :, 1] * d[:, None, 0]) / den
+    ok = (np.abs(den) > 1e-12) & (t > 0) & (u >= 0) & (u <= 1)
+    r = np.where(ok, t, np.inf).min(axis=1)
+    if rng is not None:
+        r = r + rng.normal(0.0, sigma, r.shape)
+    return np.where(r < range_max, r, np.inf)
+
+
+def path_poses(n: int = 60) -> np.ndarray:
+    """Poses (n, 3) along the middle of the bending path."""
+    s = np.linspace(0.0, 4.0, n)
+    x = s
+    y = np.interp(s, [0.0, 1.6, 2.6, 4.0], [0.0, 0.0, -0.75, -0.75])
+    th = np.arctan2(np.gradient(y), np.gradient(x))
+    return np.column_stack((x, y, th))
+
+
+def _reference_match(proc: SlamProcessor, guess: np.ndarray, pts: np.ndarray, coarse_steps: int,
+                     fine_steps: int) -> np.ndarray:
+    """Per-beam Python loop version of the plain Gauss–Newton match (the baseline)."""
+    pose = guess.copy()
+    for li in range(len(proc.map.levels) - 1, -1, -1):
+        lv = proc.map.levels[li]
+        grid = lv.prob
+        n = lv.size
+        pc = [(pose[0] - lv.origin_world[0]) / lv.resolution,
+              (pose[1] - lv.origin_world[1]) / lv.resolution, pose[2]]
+        for _ in range(fine_steps if li == 0 else coarse_steps):
+            c, s = np.cos(pc[2]), np.sin(pc[2])
+            H = [[0.0] * 3 for _ in range(3)]
+            g = [0.0, 0.0, 0.0]
+            for px, py in pts:
+                sx, sy = px / lv.resolution, py / lv.resolution
+                rx, ry = c * sx - s * sy, s * sx + c * sy
+                x, y = rx + pc[0], ry + pc[1]
+                x0, y0 = int(np.floor(x)), int(np.floor(y))
+                if not (0 <= x0 < n - 1 and 0 <= y0 < n - 1):
+                    continue
+                fx, fy = x - x0, y - y0
+                m00, m10 = float(grid[y0, x0]), float(grid[y0, x0 + 1])
+                m01, m11 = float(grid[y0 + 1, x0]), float(grid[y0 + 1, x0 + 1])
+                m = (1 - fy) * ((1 - fx) * m00 + fx * m10) + fy * ((1 - fx) * m01 + fx * m11)
+                gx = (1 - fy) * (m10 - m00) + fy * (m11 - m01)
+                gy = (1 - fx) * (m01 - m00) + fx * (m11 - m10)
+                j = (gx, gy, gy * rx - gx * ry)
+                r = 1.0 - m
+                for a in range(3):
+                    g[a] += j[a] * r
+                    for b in range(3):
+                        H[a][b] += j[a] * j[b]
+            if H[0][0] == 0 or H[1][1] == 0:
+                break
+            delta = np.linalg.solve(np.array(H), np.array(g))
+            pc = [pc[0] + delta[0], pc[1] + delta[1], pc[2] + float(np.clip(delta[2], -.2, .2))]
+        pose = np.array([pc[0] * lv.resolution + lv.origin_world[0],
+                         pc[1] * lv.resolution + lv.origin_world[1], pc[2]])
+    return pose
+
+
+def _reference_update(proc: SlamProcessor, pose: np.ndarray, pts: np.ndarray) -> None:
+    """Per-beam, per-cell Python Bresenham map update (the baseline), hector's cell rules."""
+    rules = proc.map.rules
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    for lv in proc.map.levels:
+        n = lv.size
+        mark = {}
+        sx = int(np.floor((pose[0] - lv.origin_world[0]) / lv.resolution + 0.5))
+        sy = int(np.floor((pose[1] - lv.origin_world[1]) / lv.resolution + 0.5))
+        for px, py in pts:
+            wx, wy = c * px - s * py + pose[0], s * px + c * py + pose[1]
+            ex = int(np.floor((wx - lv.origin_world[0]) / lv.resolution + 0.5))
+            ey = int(np.floor((wy - lv.origin_world[1]) / lv.resolution + 0.5))
+            if not (0 <= ex < n and 0 <= ey < n) or (ex, ey) == (sx, sy):
+                continue
+            steps = max(abs(ex - sx), abs(ey - sy))
+            for k in range(steps):
+                cell = (int(np.floor(sx + k * (ex - sx) / steps + 0.5)),
+                        int(np.floor(sy + k * (ey - sy) / steps + 0.5)))
+                mark.setdefault(cell, "free")
+            mark[(ex, ey)] = "hit"
+        for (ix, iy), kind in mark.items():
+            if kind == "free":
+                lv.logodds[iy, ix] += rules.l_free
+            elif lv.logodds[iy, ix] < rules.l_max:
+                lv.logodds[iy, ix] += rules.l_occ
+            lv.prob[iy, ix] = 1.0 / (1.0 + np.exp(-lv.logodds[iy, ix]))
+
+
+def _median_ms(times: list[float]) -> float:
+    return float(np.median(times) * 1e3)
+
+
+def bench_slam(quick: bool = False) -> dict:
+    """Median ms of one 1081-beam match + map update, vectorised and per-beam baseline."""
+    rng = np.random.default_rng(0)
+    segs = world_segments()
+    angles = -0.5 * FOV + FOV * np.arange(N_BEAMS) / (N_BEAMS - 1)
+    poses = path_poses()
+    cfg = SlamConfig()          # hector_mapping defaults: 0.025 m, 1024 cells, 3 levels
+    proc = SlamProcessor(cfg, initial_pose_world=tuple(poses[0]))
+    scans = [LaserScan(cast(p, angles, segs, rng), angles, 30.0, float(i))
+             for i, p in enumerate(poses)]
+    for p, scan in zip(poses, scans, strict=True):      # build the map
+        pts, _ = proc.scan_points_base(scan)
+        proc.integrate(p, pts)
+    repeat = 10 if quick else len(poses)
+    times = []
+    for k in range(repeat):
+        i = k % len(poses)
+        guess = compose(poses[i], np.array([0.03, -0.02, 0.02]))   # a typical odometry error
+        pts, _ = proc.scan_points_base(scans[i])
+        t0 = time.perf_counter()
+        res = match(proc.map, guess, pts, cfg.coarse_steps, cfg.fine_steps)
+        proc.integrate(res.pose_world, pts)
+        times.append(time.perf_counter() - t0)
+    base_times = []
+    for k in range(2 if quick else 5):
+        i = (7 * k) % len(poses)
+        guess = compose(poses[i], np.array([0.03, -0.02, 0.02]))
+        pts, _ = proc.scan_points_base(scans[i])
+        t0 = time.perf_counter()
+        pose = _reference_match(proc, guess, pts, 4, 6)
+        _reference_update(proc, pose, pts)
+        base_times.append(time.perf_counter() - t0)
+    return {"slam_scan_ms": round(_median_ms(times), 3),
+            "slam_scan_baseline_ms": round(_median_ms(base_times), 1)}
+
+
+if __name__ == "__main__":
+    for key, value in bench_slam().items():
+        print(f"{key:24s} {value}")

@@ -1,0 +1,163 @@
+"""``snake-console slam LOG``: run the Hector-style SLAM (controller.slam) on a recorded laser log.
+
+Reads a CARMEN ``FLASER`` log (``.clf``) or a BreezySLAM ``.dat`` log (format detected from the
+content), matches every scan, and writes
+
+* ``--out``: the trajectory, one line a scan, ``t x y theta`` (t the log's own timestamp of the
+  scan in s, x and y in m, theta in rad, map frame = the first scan's pose);
+* ``--map``: the finest map level as a PNG (white free, black occupied, grey unknown).
+
+With ``--relations`` the Freiburg relation error is printed as the last line of stdout.
+Progress goes to stderr. Examples::
+
+    snake-console slam ../shared/data/slam/mit-csail.clf \\
+        --relations ../shared/data/slam/mit-csail.relations --odometry --out traj.txt
+    snake-console slam ../shared/data/slam/exp2.dat --odometry --map exp2.png
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import fields, replace
+
+# Per-format defaults (see docs/slam.md for the reasons).
+FORMAT_DEFAULTS = {
+    # MIT CSAIL: a building ~50 m × 45 m seen with 40 m beams; 0.05 m cells, 2048 cells = 102 m.
+    "carmen": {"resolution": 0.05, "size": 2048, "levels": 3, "laser_max_dist": 40.0},
+    # exp2.dat: URG-04LX (4 m), rooms and a corridor; 0.025 m cells, 2048 cells = 51 m.
+    "dat": {"resolution": 0.025, "size": 2048, "levels": 3, "laser_max_dist": 4.0},
+}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("log", help="CARMEN .clf (FLASER) or BreezySLAM .dat laser log")
+    parser.add_argument("--relations", help="Freiburg relations file: print the relation error")
+    parser.add_argument("--odometry", action="store_true",
+                        help="use the log's odometry delta as the initial guess of each match")
+    parser.add_argument("--out", help="trajectory output: lines 't x y theta'")
+    parser.add_argument("--map", dest="map_png", help="map output PNG")
+    parser.add_argument("--resolution", type=float, help="finest cell size, m")
+    parser.add_argument("--size", type=int, help="cells per side of the finest level")
+    parser.add_argument("--levels", type=int, help="number of resolution levels")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="any SlamConfig field, e.g. --set update_distance=0.2 (repeatable)")
+    parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
+
+def build_config(fmt: str, args: argparse.Namespace):
+    """SlamConfig from: explicit flags, then --set, then the format defaults, then SlamConfig's."""
+    from controller.slam import SlamConfig
+
+    known = {f.name: f for f in fields(SlamConfig)}
+    values = dict(FORMAT_DEFAULTS.get(fmt, {}))
+    for item in args.set:
+        key, sep, raw = item.partition("=")
+        key = key.strip()
+        if not sep or key not in known:
+            raise SystemExit(f"slam: unknown --set key {key!r}; known: {', '.join(known)}")
+        default = getattr(SlamConfig(), key)
+        if isinstance(default, tuple):
+            values[key] = tuple(float(v) for v in raw.split(","))
+        else:
+            values[key] = type(default)(raw)
+    for key in ("resolution", "size", "levels"):
+        if getattr(args, key) is not None:
+            values[key] = getattr(args, key)
+    return replace(SlamConfig(), **values)
+
+
+def run(records, config, use_odometry: bool, progress=None):
+    """SLAM over log records; returns (times (N,), poses (N, 3), processor)."""
+    import numpy as np
+
+    from controller.slam import SlamProcessor, relative
+
+    proc = SlamProcessor(config)
+    times = np.empty(len(records))
+    poses = np.empty((len(records), 3))
+    prev = None
+    for k, rec in enumerate(records):
+        delta = None
+        if use_odometry and prev is not None and rec.odom_pose is not None:
+            delta = relative(prev, rec.odom_pose)
+        res = proc.update(rec.scan, delta_base=delta)
+        prev = rec.odom_pose
+        times[k] = rec.timestamp
+        poses[k] = res.pose_world
+        if progress is not None:
+            progress(k + 1, len(records))
+    return times, poses, proc
+
+
+def save_map_png(proc, path: str, poses=None) -> None:
+    """Finest level as an image cropped to the observed area, y up; trajectory in red."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    level = proc.map.levels[0]
+    seen = np.nonzero(level.logodds != 0)
+    if len(seen[0]) == 0:
+        y0, y1, x0, x1 = 0, level.size, 0, level.size
+    else:
+        pad = 10
+        y0, y1 = max(seen[0].min() - pad, 0), min(seen[0].max() + pad + 1, level.size)
+        x0, x1 = max(seen[1].min() - pad, 0), min(seen[1].max() + pad + 1, level.size)
+    img = 1.0 - level.prob[y0:y1, x0:x1]
+    h, w = img.shape
+    dpi = 100
+    fig = plt.figure(figsize=(max(w, 200) / dpi, max(h, 200) / dpi), dpi=dpi)
+    ax = fig.add_axes((0, 0, 1, 1))
+    ax.imshow(img, cmap="gray", vmin=0.0, vmax=1.0, origin="lower", interpolation="nearest")
+    if poses is not None and len(poses):
+        c = level.world_to_cell(poses[:, :2])
+        ax.plot(c[:, 0] - x0, c[:, 1] - y0, "r-", lw=0.6)
+    ax.set_xlim(0, w)
+    ax.set_ylim(0, h)
+    ax.axis("off")
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+
+
+def main(args: argparse.Namespace) -> int:
+    import time
+
+    import numpy as np
+
+    from controller.slam import relation_error
+    from controller.slam.logs import detect_format, read_carmen, read_dat, read_relations
+
+    fmt = detect_format(args.log)
+    records = read_carmen(args.log) if fmt == "carmen" else read_dat(args.log)
+    config = build_config(fmt, args)
+    log = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr))
+    log(f"slam: {args.log}: {fmt} log, {len(records)} scans; {config}")
+    t0 = time.perf_counter()
+    step = max(len(records) // 10, 1)
+
+    def progress(k: int, n: int) -> None:
+        if k % step == 0 or k == n:
+            log(f"slam: {k}/{n} scans, {time.perf_counter() - t0:.1f} s")
+
+    times, poses, proc = run(records, config, args.odometry, progress)
+    elapsed = time.perf_counter() - t0
+    st = proc.stats
+    log(f"slam: {1000 * elapsed / max(len(records), 1):.2f} ms/scan, "
+        f"{proc.n_map_updates} map updates; beams used {st.used}/{st.total}, dropped: "
+        f"nan {st.nan}, inf {st.inf}, zero {st.zero}, short {st.too_short}, long {st.too_long}")
+    if args.out:
+        np.savetxt(args.out, np.column_stack((times, poses)), fmt="%.6f",
+                   header="t x y theta (s, m, m, rad; map frame)")
+        log(f"slam: trajectory -> {args.out}")
+    if args.map_png:
+        save_map_png(proc, args.map_png, poses)
+        log(f"slam: map -> {args.map_png}")
+    if args.relations:
+        err = relation_error(times, poses, read_relations(args.relations))
+        print(f"translation {err.trans_mean:.4f} ± {err.trans_std:.4f} m, rotation "
+              f"{err.rot_mean_deg:.3f} ± {err.rot_std_deg:.3f} deg ({err.n} relations, "
+              f"max {err.trans_max:.3f} m)")
+    return 0
