@@ -273,7 +273,7 @@ class SimBackend(Backend):
             if np.any(u != 0):
                 k1 = self._q_dot(self._q, u)
                 q_mid = self._q + 0.5 * dt * k1
-                k2 = self._q_dot(q_mid, self._joint_velocity(q_mid[3:]))
+                k2 = self._q_dot(q_mid, u)  # the servo velocity holds over a substep
                 self._q = self._q + dt * k2
                 self._q[3:] = np.clip(self._q[3:], -r.yaw_limit, r.yaw_limit)
             self._t += dt

@@ -1,0 +1,262 @@
+"""SimBackend through the Backend seam: lifecycle, kinematics, slip, lift timing, clocks."""
+
+import time
+
+import numpy as np
+import pytest
+
+from controller.kinematics import head_velocity_desired
+from controller.model import constraint_matrices
+from controller.modes import full_modes, pitch_reference, reduced_modes
+from controller.robot import RobotParams
+from hardware.backend import (
+    Backend,
+    BackendState,
+    Command,
+    LifecycleError,
+    SimClock,
+    WallClock,
+)
+from hardware.sim.field import load_field
+from hardware.sim.simulator import SimBackend, lifted_from_pitch
+
+N = 9
+ZERO = np.zeros(N - 1)
+ROBOT = RobotParams()
+
+
+def _active(field="moving", **kw) -> SimBackend:
+    sim = SimBackend(field, **kw)
+    sim.configure()
+    sim.activate()
+    return sim
+
+
+def _consistent_u(q, lifted, v_t=0.05, v_r=0.1, robot=ROBOT):
+    """u = B̃⁺ Ã ẇ_d (eq. 3 without the redundancy term) for the links grounded."""
+    A, B = constraint_matrices(q, lifted, robot)
+    return np.linalg.pinv(B) @ A @ head_velocity_desired(q[2], v_t, v_r)
+
+
+def _drive(sim, lifted, seconds, dt=0.01, **kw):
+    """Run a 100 Hz loop with the consistent joint law; returns the measurements."""
+    out = []
+    for _ in range(int(round(seconds / dt))):
+        m = sim.read()
+        u = _consistent_u(m.truth.q_true, lifted, **kw)
+        sim.write(Command(u=u, psi_ref=pitch_reference(frozenset(lifted), N, 0.1)))
+        sim.advance(dt)
+        out.append(m)
+    return out
+
+
+# ---- lifecycle ---------------------------------------------------------------------------
+def test_is_a_backend_and_write_before_activate_is_an_error():
+    sim = SimBackend("A")
+    assert isinstance(sim, Backend) and sim.state is BackendState.UNCONFIGURED
+    cmd = Command(u=ZERO, psi_ref=ZERO)
+    with pytest.raises(LifecycleError, match="read"):
+        sim.read()
+    with pytest.raises(LifecycleError, match="write"):
+        sim.write(cmd)
+    sim.configure()
+    assert sim.state is BackendState.INACTIVE
+    sim.read()  # sensors work with torque off
+    with pytest.raises(LifecycleError, match="inactive"):
+        sim.write(cmd)
+    with pytest.raises(LifecycleError):
+        sim.stop()
+    sim.activate()
+    sim.write(cmd)
+    sim.deactivate()
+    with pytest.raises(LifecycleError):
+        sim.write(cmd)
+    assert sim.health().devices["yaw_servos"] == "torque off"
+
+
+def test_bad_commands_are_rejected():
+    sim = _active()
+    with pytest.raises(ValueError, match="shape"):
+        sim.write(Command(u=np.zeros(3), psi_ref=ZERO))
+    with pytest.raises(ValueError, match="non-finite"):
+        sim.write(Command(u=np.full(N - 1, np.nan), psi_ref=ZERO))
+    assert sim.state is BackendState.ACTIVE
+
+
+def test_torque_off_means_no_motion_and_stop_zeroes_velocities():
+    sim = SimBackend("moving", noise=False)
+    sim.configure()
+    q0 = sim.q_true
+    sim.advance(0.5)
+    np.testing.assert_array_equal(sim.q_true, q0)
+    sim.activate()
+    sim.write(Command(u=_consistent_u(q0, ()), psi_ref=ZERO))
+    sim.advance(0.2)
+    assert not np.allclose(sim.q_true, q0)
+    sim.stop()
+    q1 = sim.q_true
+    sim.advance(0.5)
+    np.testing.assert_array_equal(sim.q_true, q1)
+    assert sim.state is BackendState.ACTIVE
+
+
+# ---- kinematics and slip -------------------------------------------------------------
+@pytest.mark.parametrize("lifted", [(), (3, 4), (9,)])
+def test_consistent_commands_do_not_slip_and_track_the_head_velocity(lifted):
+    # Control period = substep = 1 ms: u is recomputed as often as the model is integrated,
+    # so only the midpoint stage sees a (tiny) inconsistency.
+    sim = _active(noise=False, substep=1e-3)
+    if lifted:  # raise the links first, holding still
+        sim.write(Command(u=ZERO, psi_ref=pitch_reference(frozenset(lifted), N, 0.1)))
+        sim.advance(0.25)
+        assert sim.lifted == frozenset(lifted)
+    q0 = sim.q_true
+    ms = _drive(sim, lifted, 1.0, dt=1e-3, v_t=0.05, v_r=0.0)
+    slip = max(m.truth.slip.max() for m in ms[1:])
+    assert slip < 5e-5
+    assert sim.health().metrics["slip_max"] < 5e-5 and "slipping" not in sim.health().message
+    # Straight-ahead command: the head moved 0.05 m along −e_1 and kept its heading.
+    heading = np.array([np.cos(q0[2] - np.pi), np.sin(q0[2] - np.pi)])
+    np.testing.assert_allclose(sim.q_true[:2] - q0[:2], 0.05 * heading, atol=1e-4)
+    assert sim.q_true[2] == pytest.approx(q0[2], abs=1e-4)
+
+
+def test_inconsistent_commands_slip_and_health_says_so():
+    sim = _active(noise=False)
+    sim.write(Command(u=np.full(N - 1, 0.3), psi_ref=ZERO))
+    sim.advance(0.1)
+    m = sim.read()
+    assert m.truth.slip.max() > 1e-3
+    h = sim.health()
+    assert h.ok and h.metrics["slip_max"] > 1e-3 and "slipping" in h.message
+
+
+def test_lifted_link_moves_freely():
+    # Turning only the last joint moves only link 9. Grounded, its wheels must slip; lifted,
+    # its side constraint is gone: nothing slips and the head stays put.
+    u = np.zeros(N - 1)
+    u[-1] = 0.5
+    for lifted, slips in [(frozenset(), True), (frozenset({9}), False)]:
+        sim = _active(noise=False)
+        psi_ref = pitch_reference(lifted, N, 0.1)
+        sim.write(Command(u=ZERO, psi_ref=psi_ref))
+        sim.advance(0.25)
+        sim.read()
+        q0 = sim.q_true
+        sim.write(Command(u=u, psi_ref=psi_ref))
+        sim.advance(0.2)
+        m = sim.read()
+        assert bool(m.truth.slip.max() > 1e-3) is slips
+        assert m.truth.q_true[-1] == pytest.approx(q0[-1] + 0.1)
+        if not slips:
+            np.testing.assert_allclose(m.truth.q_true[:3], q0[:3], atol=1e-12)
+
+
+def test_yaw_speed_and_angle_limits():
+    robot = RobotParams()
+    sim = _active(noise=False)
+    u = np.zeros(N - 1)
+    u[0] = 10.0
+    sim.write(Command(u=u, psi_ref=ZERO))
+    phi0 = sim.q_true[3]
+    sim.advance(0.05)
+    assert sim.q_true[3] - phi0 == pytest.approx(robot.yaw_speed_limit * 0.05, rel=1e-6)
+    sim.advance(2.0)
+    assert sim.q_true[3] == pytest.approx(robot.yaw_limit)
+
+
+# ---- pitch and lifting --------------------------------------------------------------------
+def test_pitch_lift_takes_lift_time():
+    robot = RobotParams()
+    sim = _active(noise=False)
+    sim.write(Command(u=ZERO, psi_ref=pitch_reference(frozenset({3, 4}), N, robot.lift_angle)))
+    sim.advance(0.9 * robot.lift_time)
+    m = sim.read()
+    assert m.truth.lifted == frozenset()
+    assert 0 < m.truth.psi_true[1] < robot.lift_angle
+    sim.advance(0.1 * robot.lift_time + 0.006)
+    m = sim.read()
+    assert m.truth.lifted == frozenset({3, 4})
+    np.testing.assert_allclose(m.truth.psi_true, pitch_reference(frozenset({3, 4}), N, 0.1))
+    sim.deactivate()  # torque off: the links settle back onto the floor
+    sim.advance(robot.lift_time + 0.01)
+    assert sim.read().truth.lifted == frozenset()
+
+
+@pytest.mark.parametrize("modes", [reduced_modes(N), full_modes(N)])
+def test_lift_rule_inverts_pitch_reference(modes):
+    for lifted in modes:
+        psi = pitch_reference(lifted, N, 0.1)
+        got = lifted_from_pitch(psi, 0.1)
+        assert frozenset(int(k) + 2 for k in np.flatnonzero(got)) == lifted
+        if lifted:  # half way there: nothing lifted yet
+            assert not lifted_from_pitch(psi / 2, 0.1).any()
+
+
+# ---- time, sensors, seeds -----------------------------------------------------------------
+def test_sensor_rates_on_the_simulated_clock():
+    clock = SimClock()
+    sim = SimBackend("C", clock=clock)
+    sim.configure()
+    assert sim.read().scan is not None  # the first scan, at t = 0
+    scans, range_times = 0, set()
+    for _ in range(100):  # (0, 1] s
+        clock.advance(0.01)
+        m = sim.read()
+        assert m.t == pytest.approx(clock.now())
+        scans += m.scan is not None
+        range_times.add(round(m.ranges_t, 6))
+    assert scans == 40
+    assert len(range_times - {0.0}) == 30
+    assert m.ranges.shape == (2 * N + 1,) and np.isfinite(m.ranges).any()
+
+
+def test_wall_clock_runs_in_real_time():
+    sim = SimBackend("A", clock=WallClock())
+    sim.configure()
+    time.sleep(0.05)
+    assert sim.read().t >= 0.05
+    with pytest.raises(TypeError):
+        sim.advance(0.01)
+
+
+def test_same_seed_same_noise_other_seed_differs():
+    a, b, c = (SimBackend("A", seed=s) for s in (1, 1, 2))
+    for s in (a, b, c):
+        s.configure()
+        s.advance(0.1)
+    ma, mb, mc = a.read(), b.read(), c.read()
+    np.testing.assert_array_equal(ma.ranges, mb.ranges)
+    assert not np.array_equal(np.nan_to_num(ma.ranges), np.nan_to_num(mc.ranges))
+
+
+def test_encoder_quantised_and_noisy_truth_exact():
+    sim = _active(field="A")
+    m = sim.read()
+    ticks = m.phi / (2 * np.pi / 4096)
+    np.testing.assert_allclose(ticks, np.round(ticks), atol=1e-9)
+    np.testing.assert_allclose(m.phi, load_field("A").phi, atol=0.004)
+    np.testing.assert_array_equal(m.truth.q_true[3:], load_field("A").phi)
+
+
+def test_truth_reports_collisions_with_a_moving_obstacle():
+    # Hold the robot still in the moving field and move its box onto link 5.
+    f = load_field("moving")
+    robot = RobotParams()
+    from controller.kinematics import link_centers
+
+    p5 = link_centers(f.q0, robot.l)[4]
+    raw = dict(f.raw)
+    raw["obstacles"] = [{"type": "box", "center": [p5[0], p5[1] - 0.5], "size": [0.1, 0.1],
+                         "label": "mover", "motion": {"waypoints": [list(p5)], "speed": 0.1}}]
+    from hardware.sim.field import field_from_dict
+
+    sim = SimBackend(field_from_dict(raw), noise=False)
+    sim.configure()
+    sim.advance(1.0)
+    assert sim.read().truth.collisions == []
+    sim.advance(4.5)
+    m = sim.read()
+    assert 5 in {c.link for c in m.truth.collisions}
+    assert m.truth.clearance[4] == 0.0
+    assert sim.obstacle_points(0.02).shape[1] == 2
