@@ -29,6 +29,7 @@ Units are SI (m, rad, s); angles follow DESIGN §1 (φ_i joins links i and i+1).
 
 from __future__ import annotations
 
+import asyncio
 import enum
 import math
 import time
@@ -152,10 +153,20 @@ class Health:
 
 
 class Clock(ABC):
-    """Backend time source (s). The control loop reads ``now()`` and paces itself."""
+    """Backend time source (s). The control loop paces itself with :meth:`sleep_until` /
+    :meth:`wait_until` and so never needs to know whether time is real or simulated."""
 
     @abstractmethod
     def now(self) -> float: ...
+
+    @abstractmethod
+    def sleep_until(self, t: float) -> None:
+        """Block until time t (s): real sleep on a wall clock, an instant jump on a sim clock."""
+
+    async def wait_until(self, t: float) -> None:
+        """Asyncio form of :meth:`sleep_until` (a sim clock jumps, then yields once)."""
+        self.sleep_until(t)
+        await asyncio.sleep(0)
 
 
 class WallClock(Clock):
@@ -167,6 +178,12 @@ class WallClock(Clock):
     def now(self) -> float:
         return time.monotonic() - self._t0
 
+    def sleep_until(self, t: float) -> None:
+        time.sleep(max(0.0, t - self.now()))
+
+    async def wait_until(self, t: float) -> None:
+        await asyncio.sleep(max(0.0, t - self.now()))
+
 
 class SimClock(Clock):
     """Simulated time: advances only when told, so a loop can run as fast as the CPU allows."""
@@ -176,6 +193,10 @@ class SimClock(Clock):
 
     def now(self) -> float:
         return self._t
+
+    def sleep_until(self, t: float) -> None:
+        """Jump to t (s) at once; a t in the past changes nothing."""
+        self._t = max(self._t, float(t))
 
     def advance(self, dt: float) -> float:
         """Move time forward by dt ≥ 0 (s); returns the new time."""

@@ -260,3 +260,25 @@ def test_truth_reports_collisions_with_a_moving_obstacle():
     assert 5 in {c.link for c in m.truth.collisions}
     assert m.truth.clearance[4] == 0.0
     assert sim.obstacle_points(0.02).shape[1] == 2
+
+
+def test_loop_paced_by_the_backend_clock_runs_on_either_clock():
+    import asyncio
+
+    async def loop(backend, ticks, dt):
+        backend.configure()
+        backend.activate()
+        t_next = backend.clock.now()
+        for _ in range(ticks):
+            backend.read()
+            backend.write(Command(u=ZERO, psi_ref=ZERO))
+            t_next += dt
+            await backend.clock.wait_until(t_next)
+        return backend.read().t
+
+    t0 = time.perf_counter()
+    assert asyncio.run(loop(SimBackend("A"), 200, 0.01)) == pytest.approx(2.0)
+    assert time.perf_counter() - t0 < 1.5  # simulated: faster than real time
+    t0 = time.perf_counter()
+    assert asyncio.run(loop(SimBackend("A", clock=WallClock()), 10, 0.01)) >= 0.1
+    assert time.perf_counter() - t0 >= 0.1

@@ -22,12 +22,14 @@ between, and going backward from joint i the first joint that is not FLAT is DOW
 is none: the run reaches the tail). Every other wheeled link is grounded, including links
 whose pitch joints are still moving: a link counts as lifted only once lifted.
 
-Time. The backend owns a :class:`~hardware.backend.Clock` (``clock=``). :meth:`read` first
-brings the simulation to ``clock.now()``, so
+Time. The backend owns a :class:`~hardware.backend.Clock` (``clock=``, also
+``backend.clock``). :meth:`read` and :meth:`write` first bring the simulation to
+``clock.now()``. A control loop paces itself with ``backend.clock.wait_until(t_next)`` (or
+``sleep_until``) and so runs unchanged on either clock:
 
-* *as fast as the CPU allows*: pass a :class:`~hardware.backend.SimClock` (the default) and
-  call :meth:`advance` (dt) — or ``clock.advance(dt)`` — once per control tick;
-* *real time*: pass a :class:`~hardware.backend.WallClock`; each read integrates up to now.
+* *as fast as the CPU allows*: a :class:`~hardware.backend.SimClock` (the default) jumps to
+  ``t_next`` at once; tests may also call :meth:`advance` (dt);
+* *real time*: a :class:`~hardware.backend.WallClock` sleeps; each read integrates up to now.
 
 :meth:`step_to` (t) integrates to any later time directly. Sensors fire on their own
 schedules from the configure time: link range sensors every 1/``range_sensor.rate`` s and
