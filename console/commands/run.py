@@ -1,0 +1,110 @@
+"""``snake-console run``: a headless simulated run, as fast as the CPU allows (DESIGN §9).
+
+Prints a progress bar on a terminal (stderr) and, as its last stdout line, one JSON summary:
+collisions, true minimum clearance, goal reached, sim and wall time, pose error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import sys
+import time
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--field", default="A", help="a shipped field (A, B, C, moving) or a field file")
+    p.add_argument("--case", default="1", help="obstacle source: 1 sensors, 2 map, 3 both, "
+                   "or 'oracle' (true geometry, tests only)")
+    p.add_argument("--obstacles", choices=["oracle"], help="same as --case oracle")
+    p.add_argument("--pose", choices=["truth", "odometry", "slam"], default=None,
+                   help="pose source (default: slam when available, else truth)")
+    p.add_argument("--duration", type=float, default=120.0, help="simulated seconds (max)")
+    p.add_argument("--autopilot", action="store_true", help="pure pursuit along the field's path")
+    p.add_argument("--record", metavar="FILE.mcap", help="record the session")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--modes", choices=["reduced", "full"], default="reduced")
+    p.add_argument("--no-avoid", action="store_true", help="a_o = 0 (obstacle avoidance off)")
+    p.add_argument("--config", help="robot config (TOML/JSON)")
+    p.add_argument("--rate", type=float, default=100.0, help="control rate (Hz)")
+    p.add_argument("--speed", type=float, default=0.05, help="autopilot speed v_t (m/s)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def default_pose() -> str:
+    import importlib.util
+    return "slam" if importlib.util.find_spec("console.slam_pose") else "truth"
+
+
+def run_headless(args: argparse.Namespace, progress=None) -> dict:
+    """Run one simulated session from parsed arguments and return its summary."""
+    from controller.params import ControllerParams
+    from controller.robot import load_robot
+
+    from ..analysis import RunMonitor
+    from ..session import build_sim_session
+
+    case = "oracle" if args.obstacles == "oracle" else (int(args.case) if args.case.isdigit()
+                                                       else args.case)
+    if not args.autopilot:
+        raise SystemExit("run: headless runs need --autopilot (there is no operator)")
+    robot = load_robot(args.config)
+    params = ControllerParams(mode_set=args.modes, a_o=0.0 if args.no_avoid else 30.0)
+    pose = args.pose or default_pose()
+    session = build_sim_session(args.field, case=case, pose=pose, seed=args.seed, robot=robot,
+                                params=params, rate=args.rate, speed=args.speed)
+    loop, fld = session.loop, session.field
+    monitor = RunMonitor(robot, fld.goal_center, fld.goal_radius)
+    loop.observers.append(monitor)
+    if progress is not None:
+        loop.observers.append(lambda rec: progress(rec.t, args.duration))
+    if args.record:
+        loop.start_recording(args.record)
+    wall0 = time.perf_counter()
+    settle = [None]
+
+    def done() -> bool:  # stop one second after the goal, so the robot is seen at rest
+        if monitor.goal_reached and settle[0] is None:
+            settle[0] = loop.sim_time()
+        return settle[0] is not None and loop.sim_time() >= settle[0] + 1.0
+
+    asyncio.run(loop.run(duration=args.duration, until=done))
+    wall = time.perf_counter() - wall0
+    sim = loop.sim_time()
+    out = {"field": fld.name, "case": case, "pose": pose, "seed": args.seed,
+           "modes": args.modes, "a_o": params.a_o, **monitor.summary(),
+           "sim_time": round(sim, 3), "wall_time": round(wall, 3),
+           "realtime_factor": round(sim / wall, 2) if wall > 0 else None,
+           "mode_switches": sum(1 for e in loop.events if e["type"] == "mode_switch"),
+           "faults": [e for e in loop.events if e["type"] == "fault"][:5]}
+    if args.record:
+        out["record"] = args.record
+    return out
+
+
+def progress_bar(stream=sys.stderr):
+    """A one-line progress bar on a terminal; None elsewhere (CI logs stay clean)."""
+    if not stream.isatty():
+        return None
+    last = [0.0]
+
+    def show(t: float, total: float) -> None:
+        now = time.monotonic()
+        if now - last[0] < 0.2 and t < total:
+            return
+        last[0] = now
+        frac = min(t / total, 1.0) if total else 1.0
+        bar = "#" * int(40 * frac)
+        stream.write(f"\r[{bar:<40s}] {t:6.1f}/{total:.0f} s")
+        stream.flush()
+    return show
+
+
+def main(args: argparse.Namespace) -> int:
+    show = None if args.quiet else progress_bar()
+    summary = run_headless(args, show)
+    if show is not None:
+        sys.stderr.write("\n")
+    print(json.dumps(summary), flush=True)
+    return 0

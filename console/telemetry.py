@@ -1,0 +1,89 @@
+"""What one tick decided, and its messages: /snake/state (DESIGN §8) and Foxglove's scene."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from controller.cost import CostTerms
+from controller.kinematics import link_angles, link_centers
+from controller.robot import RobotParams
+from controller.status import Status
+
+from .perception import ObstacleSet
+
+MAGENTA = {"r": 1.0, "g": 0.0, "b": 1.0, "a": 1.0}
+GREY = {"r": 0.6, "g": 0.6, "b": 0.65, "a": 1.0}
+
+
+@dataclass
+class TickRecord:
+    t: float
+    """Seconds since the session start."""
+    q: np.ndarray
+    meas: object
+    u: np.ndarray
+    psi_ref: np.ndarray
+    mode: int
+    lifted: frozenset[int]
+    cmd: tuple[float, float]
+    terms: CostTerms | None
+    status: Status
+    message: str
+    obstacles: ObstacleSet | None
+    pose_status: str
+    limited_joints: list[int] = field(default_factory=list)
+
+
+def _f(x) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def state_message(rec: TickRecord, robot: RobotParams, compact: bool = False) -> dict:
+    """The /snake/state message of a tick (also the console's snapshot core)."""
+    meas, terms = rec.meas, rec.terms
+    truth = getattr(meas, "truth", None)
+    d = terms.d if terms is not None else np.full(robot.n, np.inf)
+    out = {
+        "t": rec.t, "q": rec.q, "q_true": None if truth is None else truth.q_true,
+        "psi": None if meas is None else meas.psi, "psi_ref": rec.psi_ref,
+        "mode": rec.mode, "lifted": sorted(rec.lifted), "u": rec.u, "cmd": list(rec.cmd),
+        "V": None if terms is None else _f(terms.V), "V_s": None if terms is None else _f(terms.V_s),
+        "V_l": None if terms is None else _f(terms.V_l), "V_o": None if terms is None else _f(terms.V_o),
+        "d": [_f(x) for x in d], "status": rec.status.value,
+    }
+    finite = d[1:][np.isfinite(d[1:])]
+    out["min_d"] = float(finite.min()) if len(finite) else None
+    if truth is not None:
+        out["clearance_true"] = [_f(c) for c in truth.clearance]
+        out["collisions"] = [[c.link, c.obstacle] for c in truth.collisions]
+    if not compact:
+        out["status_message"] = rec.message
+        out["limited_joints"] = rec.limited_joints
+        out["pose_status"] = rec.pose_status
+    return out
+
+
+def foxglove_links(rec: TickRecord, robot: RobotParams, epoch_ns: int) -> dict:
+    """foxglove.SceneUpdate: each link a cube (2l × body width), lifted links magenta."""
+    stamp_ns = epoch_ns + int(round(rec.t * 1e9))
+    stamp = {"sec": stamp_ns // 1_000_000_000, "nsec": stamp_ns % 1_000_000_000}
+    cubes = []
+    if np.all(np.isfinite(rec.q)):
+        theta = link_angles(rec.q)
+        p = link_centers(rec.q, robot.l, theta)
+        for i in range(robot.n):
+            yaw = float(theta[i] - np.pi)
+            cubes.append({
+                "pose": {"position": {"x": float(p[i, 0]), "y": float(p[i, 1]), "z": 0.03},
+                         "orientation": {"x": 0.0, "y": 0.0, "z": math.sin(yaw / 2),
+                                         "w": math.cos(yaw / 2)}},
+                "size": {"x": 2 * robot.l * 0.95, "y": robot.body_width, "z": 0.05},
+                "color": MAGENTA if (i + 1) in rec.lifted else GREY})
+    return {"deletions": [], "entities": [{
+        "timestamp": stamp, "frame_id": "map", "id": "snake", "lifetime": {"sec": 0, "nsec": 0},
+        "frame_locked": False, "metadata": [], "arrows": [], "cubes": cubes, "spheres": [],
+        "cylinders": [], "lines": [], "triangles": [], "texts": [], "models": []}]}
