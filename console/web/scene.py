@@ -118,6 +118,13 @@ class SnakeScene:
 
     def _build_robot(self) -> None:
         r, sc = self.robot, self.scene
+        sc.set_up_direction("+z")
+        try:  # the panel is our page: keep viser's own controls out of the way
+            self.server.gui.configure_theme(control_width="small", show_logo=False,
+                                            show_share_button=False)
+            self.server.gui.main_panel.minimize()
+        except Exception:  # pragma: no cover - cosmetic, older viser
+            log.debug("viser theme not configured", exc_info=True)
         self._add("/map/grid", sc.add_grid("/map/grid", width=4.0, height=4.0, cell_size=0.1,
                                            section_size=1.0, position=(0.0, 0.0, -0.002)))
         self.links = []
@@ -208,6 +215,10 @@ class SnakeScene:
             self._add("/map/grid", sc.add_grid(
                 "/map/grid", width=x1 - x0, height=y1 - y0, cell_size=0.1, section_size=1.0,
                 position=((x0 + x1) / 2, (y0 + y1) / 2, -0.002)))
+            cx, cy, size = (x0 + x1) / 2, (y0 + y1) / 2, max(x1 - x0, y1 - y0)
+            cam = self.server.initial_camera
+            cam.look_at = (cx, cy, 0.0)
+            cam.position = (cx, cy - 0.55 * size, 0.65 * size)
         path = np.asarray(field.get("path") or [], dtype=float).reshape(-1, 2)
         if len(path) >= 2:
             pts = np.concatenate([path, np.full((len(path), 1), 0.003)], axis=1)

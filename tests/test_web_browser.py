@@ -1,0 +1,335 @@
+"""The operator page in headless Chromium (Playwright), against a real served console.
+
+Timing tests run with the 3D view off: in headless Chromium WebGL is software-rendered
+(SwiftShader) on the page's own main thread, and each viser frame takes tens of milliseconds
+there, which would measure the test machine rather than the console. The scene test runs with
+the 3D view on.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import time
+from pathlib import Path
+
+import httpx
+from mcap.reader import make_reader
+
+ROOT = Path(__file__).resolve().parents[1]
+ARTIFACTS = ROOT / "artifacts"
+STOP_WITHIN = 0.3  # s, DESIGN §10 (0.25 s staleness + one tick + polling)
+
+
+# -- helpers --------------------------------------------------------------------------------
+def state(c) -> dict:
+    return httpx.get(c.url + "/api/state", timeout=5).json()
+
+
+def progress(c, q0) -> float:
+    """Head travel (m) along its initial forward direction −e_1 since ``q0``."""
+    q = state(c)["q"]
+    th = q0[2]
+    return -((q[0] - q0[0]) * math.cos(th) + (q[1] - q0[1]) * math.sin(th))
+
+
+def open_console(page, c, owner: bool | None = True, url: str | None = None):
+    page.goto(url or c.page_url())
+    page.wait_for_function("() => window.snakeConsole && snakeConsole.controlOpen"
+                           " && snakeConsole.lastState !== null")
+    if owner is not None:
+        page.wait_for_function(f"() => snakeConsole.owner === {str(owner).lower()}")
+    return page
+
+
+def joystick_press(page, up: float = 0.8, right: float = 0.0):
+    box = page.locator("#joystick").bounding_box()
+    cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    r = box["width"] / 2 * 0.8
+    page.mouse.move(cx, cy)
+    page.mouse.down()
+    page.mouse.move(cx + right * r, cy - up * r, steps=4)
+
+
+def time_until_stopped(c, timeout: float = 2.0) -> float:
+    """Seconds until /api/state reports a zero command, polled every ~10 ms."""
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        s = state(c)
+        if s["cmd"] == [0.0, 0.0]:
+            return time.monotonic() - t0
+        time.sleep(0.005)
+    raise AssertionError(f"still moving {timeout} s later: {s['cmd']} {s['status']}")
+
+
+def assert_stationary(c, dt: float = 0.3):
+    q1 = state(c)["q"]
+    time.sleep(dt)
+    q2 = state(c)["q"]
+    assert max(abs(a - b) for a, b in zip(q1, q2, strict=True)) < 1e-9, (q1, q2)
+
+
+def wait_moving(c, timeout: float = 3.0):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        s = state(c)
+        if s["cmd"][0] > 0.0:
+            return s
+        time.sleep(0.02)
+    raise AssertionError(f"not moving: {s['status']} {s['control']}")
+
+
+# -- tests ----------------------------------------------------------------------------------
+def test_page_loads_with_scene_and_screenshot(make_console, new_page):
+    c = make_console(scene=True)
+    page = new_page(1400, 860)
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    open_console(page, c)
+    page.frame_locator("#viser").locator("canvas").first.wait_for(timeout=30000)
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:
+        sc = httpx.get(c.url + "/api/scene").json()
+        if sc["viser_clients"] >= 1 and sc["frames"] > 5:
+            break
+        time.sleep(0.2)
+    n = c.loop.robot.n
+    nodes = set(sc["nodes"])
+    assert sc["viser_clients"] >= 1, sc
+    assert {f"/snake/link_{i}" for i in range(1, n + 1)} <= nodes
+    assert {"/snake/link_2/wheel_l", "/snake/link_2/wheel_r", "/obstacles/points",
+            "/map/occupancy", "/field/path", "/field/goal"} <= nodes
+    assert sc["errors"] == 0
+    q0 = state(c)["q"]
+    joystick_press(page, up=0.9, right=0.3)  # drive a little so the picture has a trail
+    time.sleep(2.0)
+    page.mouse.up()
+    assert progress(c, q0) > 0.01
+    time.sleep(1.5)
+    ARTIFACTS.mkdir(exist_ok=True)
+    (ROOT / "docs" / "img").mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(ARTIFACTS / "console.png"))
+    page.screenshot(path=str(ROOT / "docs" / "img" / "console.png"))
+    assert not errors, errors
+
+
+def test_joystick_drives_forward_and_release_stops(make_console, new_page):
+    c = make_console()
+    page = open_console(new_page(), c)
+    q0 = state(c)["q"]
+    joystick_press(page, up=0.8)
+    s = wait_moving(c)
+    assert s["cmd"][0] > 0.05 and abs(s["cmd"][1]) < 0.02  # straight up: forward, no turn
+    time.sleep(1.0)
+    moved = progress(c, q0)
+    assert moved > 0.04, moved  # ~0.08 m/s for ~1 s
+    page.mouse.up()
+    assert time_until_stopped(c) < STOP_WITHIN
+    assert_stationary(c)
+    q1 = state(c)["q"]
+    joystick_press(page, up=0.0, right=-0.9)  # pure left: turns counter-clockwise in place
+    time.sleep(0.5)
+    s = state(c)
+    assert s["cmd"][0] == 0.0 and s["cmd"][1] > 0.3 and s["q"][2] > q1[2] + 0.1
+    page.mouse.up()
+    assert time_until_stopped(c) < STOP_WITHIN
+
+
+def test_paused_page_stops(make_console, new_page):
+    c = make_console()
+    page = open_console(new_page(), c)
+    joystick_press(page)
+    wait_moving(c)
+    cdp = page.context.new_cdp_session(page)
+    cdp.send("Debugger.enable")
+    cdp.send("Debugger.pause")
+    try:
+        elapsed = time_until_stopped(c)
+        assert elapsed < STOP_WITHIN, elapsed
+        s = state(c)
+        assert s["status"] == "stale_command"
+        assert s["control"]["clients"] == 1 and s["control"]["owner"]  # socket still open
+        assert_stationary(c)
+    finally:
+        cdp.send("Debugger.resume")
+    page.mouse.up()
+
+
+def test_keyboard_drives_and_escape_estops(make_console, new_page):
+    c = make_console()
+    page = open_console(new_page(), c)
+    page.locator("#status").click()  # focus the parent page, not the 3D view
+    q0 = state(c)["q"]
+    page.keyboard.down("w")
+    wait_moving(c)
+    time.sleep(0.5)
+    page.keyboard.up("w")
+    assert time_until_stopped(c) < STOP_WITHIN
+    assert progress(c, q0) > 0.02
+    page.keyboard.press("Escape")
+    page.wait_for_function("() => snakeConsole.lastState && snakeConsole.lastState.estop")
+    assert c.gate.estopped
+
+
+def test_estop_latches_until_cleared(make_console, new_page):
+    c = make_console()
+    page = open_console(new_page(), c)
+    page.locator("#estop").click()
+    assert c.gate.estopped
+    page.wait_for_function("() => snakeConsole.lastState && snakeConsole.lastState.status"
+                           " === 'e_stop'")
+    assert page.locator("#estop.latched").count() == 1
+    joystick_press(page)  # pushing the stick does nothing while latched
+    time.sleep(0.6)
+    s = state(c)
+    assert s["cmd"] == [0.0, 0.0] and s["status"] == "e_stop"
+    page.mouse.up()
+    page.locator("#clear").click()
+    page.wait_for_function("() => snakeConsole.lastState && !snakeConsole.lastState.estop")
+    assert not c.gate.estopped
+    joystick_press(page)
+    wait_moving(c)
+    # E-stop while driving: stop within the limit, and stays stopped with the stick held
+    page.keyboard.press("Escape")
+    assert time_until_stopped(c) < STOP_WITHIN
+    time.sleep(0.4)
+    assert state(c)["cmd"] == [0.0, 0.0]
+    page.mouse.up()
+
+
+def test_second_page_cannot_drive_until_it_takes_over(make_console, new_page):
+    c = make_console()
+    a = open_console(new_page(), c, owner=True)
+    b = open_console(new_page(), c, owner=False)
+    assert b.locator("#take").is_visible()
+    assert not a.locator("#take").is_visible()
+    b.wait_for_function("() => /another/.test(document.getElementById('control').textContent)")
+    joystick_press(b)
+    time.sleep(0.6)
+    assert state(c)["cmd"] == [0.0, 0.0]
+    b.mouse.up()
+    b.locator("#take").click()
+    b.wait_for_function("() => snakeConsole.owner === true")
+    a.wait_for_function("() => snakeConsole.owner === false")
+    assert a.locator("#take").is_visible()
+    q0 = state(c)["q"]
+    joystick_press(b)
+    wait_moving(c)
+    time.sleep(0.5)
+    assert progress(c, q0) > 0.02
+    joystick_press(a)  # the old owner cannot interfere
+    b.mouse.up()
+    assert time_until_stopped(c) < STOP_WITHIN
+    time.sleep(0.3)
+    assert state(c)["cmd"] == [0.0, 0.0]
+    a.mouse.up()
+
+
+def test_closing_the_drivers_page_stops(make_console, new_page):
+    c = make_console()
+    page = open_console(new_page(), c)
+    joystick_press(page)
+    wait_moving(c)
+    page.close()
+    assert time_until_stopped(c) < STOP_WITHIN
+    assert state(c)["status"] in ("stale_command", "idle")
+
+
+def test_without_token_a_non_loopback_server_refuses_control(make_console, new_page):
+    token = "browser-token-0123456789"
+    c = make_console(host="0.0.0.0", token=token)
+    page = new_page()
+    page.goto(c.url + "/")
+    page.wait_for_function("() => !document.getElementById('banner').classList"
+                           ".contains('hidden')")
+    assert "token" in page.locator("#banner").text_content()
+    page.wait_for_function("() => snakeConsole.lastState !== null")  # watching still works
+    assert page.evaluate("snakeConsole.owner") is False
+    joystick_press(page)
+    time.sleep(0.6)
+    page.mouse.up()
+    assert state(c)["cmd"] == [0.0, 0.0]
+    assert c.gate.owner() is None
+    good = open_console(new_page(), c, url=c.page_url())
+    joystick_press(good)
+    wait_moving(c)
+    good.mouse.up()
+
+
+def test_recording_toggle_gives_an_mcap_file(make_console, new_page):
+    c = make_console()
+    page = open_console(new_page(), c)
+    page.locator("#record").click()
+    page.wait_for_function("() => snakeConsole.lastState.recording !== null")
+    page.wait_for_function("() => document.getElementById('record').textContent"
+                           " === 'Stop recording'")
+    time.sleep(0.6)
+    page.locator("#record").click()
+    page.wait_for_function("() => snakeConsole.lastState.recording === null")
+    link = page.locator("#recordings a").first
+    link.wait_for()
+    with page.expect_download() as dl:
+        link.click()
+    data = Path(dl.value.path()).read_bytes()
+    reader = make_reader(io.BytesIO(data))
+    topics: dict[str, int] = {}
+    for _, channel, message in reader.iter_messages():
+        topics[channel.topic] = topics.get(channel.topic, 0) + 1
+        assert message.data.startswith(b"{")
+    assert topics.get("/snake/meta") == 1 and topics.get("/snake/state", 0) > 10
+
+
+def test_panel_controls_reach_the_loop(make_console, new_page):
+    c = make_console()
+    page = open_console(new_page(), c)
+    page.locator("input[name=case][value='1']").check()
+    page.select_option("#modeset", "full")
+    page.fill("#param-a_o", "12.5")
+    page.locator("#apply").click()
+    page.wait_for_function("() => document.getElementById('params-msg').textContent"
+                           " === 'applied'")
+    page.fill("#param-alpha", "2")  # α must be < 0
+    page.locator("#apply").click()
+    page.wait_for_function("() => document.getElementById('params-msg').classList"
+                           ".contains('err')")
+    assert "alpha" in page.locator("#params-msg").text_content()
+    page.locator("#reset").click()
+    deadline = time.monotonic() + 3
+    while time.monotonic() < deadline:
+        kinds = [a["type"] for a in c.loop.actions_seen]
+        if kinds == ["case", "mode_set", "params", "reset"]:
+            break
+        time.sleep(0.05)
+    assert kinds == ["case", "mode_set", "params", "reset"]
+    s = state(c)
+    assert s["case"] == 1 and s["mode_set"] == "full" and s["params"]["a_o"] == 12.5
+    page.wait_for_function("() => document.getElementById('st-mode').textContent"
+                           ".includes('full')")
+
+
+def test_tablet_layout_and_touch_drive(make_console, new_page):
+    c = make_console()
+    page = new_page(800, 1200, has_touch=True, is_mobile=True)
+    open_console(page, c)
+    view = page.locator("#view").bounding_box()
+    panel = page.locator("#panel").bounding_box()
+    assert panel["y"] >= view["y"] + view["height"] - 1  # stacked: the panel under the view
+    assert page.locator("#estop").is_visible()
+    page.locator("#joystick").scroll_into_view_if_needed()
+    box = page.locator("#joystick").bounding_box()
+    cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    cdp = page.context.new_cdp_session(page)
+
+    def touch(kind: str, y: float) -> None:
+        points = [] if kind == "touchEnd" else [{"x": cx, "y": y, "id": 1}]
+        cdp.send("Input.dispatchTouchEvent", {"type": kind, "touchPoints": points})
+
+    q0 = state(c)["q"]
+    touch("touchStart", cy)
+    for k in range(1, 6):
+        touch("touchMove", cy - k * box["height"] * 0.08)
+    wait_moving(c)
+    time.sleep(0.5)
+    assert progress(c, q0) > 0.02
+    touch("touchEnd", cy)
+    assert time_until_stopped(c) < STOP_WITHIN
