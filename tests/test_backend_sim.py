@@ -282,3 +282,19 @@ def test_loop_paced_by_the_backend_clock_runs_on_either_clock():
     t0 = time.perf_counter()
     assert asyncio.run(loop(SimBackend("A", clock=WallClock()), 10, 0.01)) >= 0.1
     assert time.perf_counter() - t0 >= 0.1
+
+
+def test_autopilot_pure_pursuit_limits_and_goal():
+    from hardware.sim.autopilot import PurePursuit
+
+    ap = PurePursuit(np.array([[0.0, 0.0], [3.0, 0.0]]), np.array([3.0, 0.0]), 0.2,
+                     speed=0.05, v_r_max=0.4)
+    v_t, v_r = ap.command(np.array([0.0, 0.0, np.pi]))  # θ_1 = π: facing +x, on the path
+    assert v_t == pytest.approx(0.05) and v_r == pytest.approx(0.0, abs=1e-12)
+    v_t, v_r = ap.command(np.array([0.5, 0.1, np.pi]))  # left of the path: turn right
+    assert 0 < v_t <= 0.05 and v_r < 0
+    v_t, v_r = ap.command(np.array([1.0, 0.0, 0.0]))  # facing backwards
+    assert 0 <= v_t < 0.05 and abs(v_r) == pytest.approx(0.4)
+    assert ap.progress == pytest.approx(1.0)
+    assert ap.command(np.array([2.9, 0.05, np.pi])) == (0.0, 0.0) and ap.done
+    assert ap.command(np.array([0.0, 0.0, np.pi])) == (0.0, 0.0)  # latched

@@ -72,5 +72,7 @@ class PurePursuit:
         heading = w[2] - np.pi
         alpha = (np.arctan2(rel[1], rel[0]) - heading + np.pi) % (2 * np.pi) - np.pi
         v_t = self.speed * max(float(np.cos(alpha)), 0.25)
+        if abs(alpha) > np.pi / 2:  # target behind: turn toward it as fast as allowed
+            return v_t, self.v_r_max if alpha >= 0 else -self.v_r_max
         v_r = float(np.clip(2.0 * v_t * np.sin(alpha) / L, -self.v_r_max, self.v_r_max))
         return v_t, v_r

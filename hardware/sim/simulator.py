@@ -51,7 +51,7 @@ from controller.kinematics import link_angles
 from controller.model import constraint_rows, head_velocity_from_joints
 from controller.robot import RobotParams
 
-from ..backend import Backend, Clock, GroundTruth, Health, Measurements, SimClock
+from ..backend import Backend, BackendState, Clock, GroundTruth, Health, Measurements, SimClock
 from .field import Field, load_field
 from .sensors import LaserSim, LinkRangeSim
 from .truth import link_clearance
@@ -165,7 +165,6 @@ class SimBackend(Backend):
         if seed is not None:
             self.seed = seed
         self._reset_state()
-        from ..backend import BackendState
         self._state = BackendState.UNCONFIGURED
 
     # ---- lifecycle hooks ------------------------------------------------------------
@@ -214,7 +213,7 @@ class SimBackend(Backend):
             devices["wheels"] = f"slipping {slip:.4f} m/s"
         else:
             devices["wheels"] = "ok"
-        return Health(ok=self.state.value != "error", message=msg, devices=devices,
+        return Health(ok=self.state is not BackendState.ERROR, message=msg, devices=devices,
                       metrics={"slip_max": slip, "sim_time": self._t})
 
     # ---- internals -------------------------------------------------------------------
