@@ -21,6 +21,7 @@ copy of the latest tick. Nothing crosses threads but those two.
 from __future__ import annotations
 
 import asyncio
+import base64
 import queue
 import threading
 import time
@@ -41,6 +42,9 @@ from .loop_stats import PeriodStats
 from .perception import Perception
 from .recording import Recorder
 from .telemetry import TickRecord, foxglove_links, state_message
+
+MAP_PERIOD = 5.0
+"""Seconds between /snake/map messages (only when the map changed)."""
 
 CommandSource = Callable[[float], tuple[float, float, Status]]
 
@@ -82,6 +86,7 @@ class ControlLoop:
         self._w_dot_cmd = np.zeros(3)
         self._stopped = False
         self._fault: str | None = None
+        self._map_version = None
         self.t0: float | None = None
         self.tick_count = 0
         self.last: TickRecord | None = None
@@ -264,9 +269,33 @@ class ControlLoop:
                                          "ranges": np.round(s.ranges, 4)})
         if self.tick_count % max(int(self.rate / 10), 1) == 0:
             r.log("/foxglove/links", rec.t, foxglove_links(rec, self.robot, r.epoch_ns))
+        if self.tick_count % max(int(self.rate * MAP_PERIOD), 1) == 0:
+            self._record_map(r, rec.t)
         if self.tick_count % max(int(self.rate / 2), 1) == 0 and rec.obstacles is not None:
             r.log("/snake/obstacles", rec.t, {"points": np.round(rec.obstacles.points_map, 4),
                                               "sources": rec.obstacles.sources})
+
+    def _record_map(self, r: Recorder, t: float) -> None:
+        """/snake/map: the occupancy grid cropped to its known cells, as a PNG, when it changed."""
+        snap = self.perception.map_snapshot()
+        if snap is None or snap["version"] == self._map_version:
+            return
+        self._map_version = snap["version"]
+        img = snap["image"]
+        known = np.argwhere(img != 127)
+        if len(known) == 0:
+            return
+        (r0, c0), (r1, c1) = known.min(axis=0), known.max(axis=0) + 1
+        import io
+
+        from PIL import Image
+        buf = io.BytesIO()
+        Image.fromarray(img[r0:r1, c0:c1]).save(buf, format="PNG")
+        res = snap["resolution"]
+        origin = [snap["origin"][0] + c0 * res, snap["origin"][1] + r0 * res]
+        r.log("/snake/map", t, {"version": snap["version"], "origin": origin, "resolution": res,
+                                "shape": [int(r1 - r0), int(c1 - c0)],
+                                "png_base64": base64.b64encode(buf.getvalue()).decode()})
 
     def _event(self, kind: str, **fields) -> None:
         ev = {"type": kind, "t": fields.pop("t", self.sim_time()), **fields}

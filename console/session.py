@@ -53,7 +53,8 @@ def make_pose(name: str, robot: RobotParams, field: Field):
         return OdometryPose(field.head)
     if name == "slam":
         from .slam_pose import SlamPose
-        return SlamPose(robot, field.head)
+        b = field.bounds
+        return SlamPose(robot, field.head, center=np.array([(b[0] + b[2]) / 2, (b[1] + b[3]) / 2]))
     raise ValueError(f"pose source must be one of {', '.join(POSE_SOURCES)}, got '{name}'")
 
 
@@ -80,6 +81,9 @@ def build_sim_session(field: str | Field = "A", case: int | str = 1, pose: str =
     backend = SimBackend(fld, robot, seed=seed, clock=clock or SimClock())
     pose_source = make_pose(pose, robot, fld)
     map_source = getattr(pose_source, "map_obstacles", None)
+    if map_source is None and case in (2, 3):  # a map built at the poses of another source
+        from .slam_pose import MapObstacles
+        map_source = MapObstacles(robot, mapping=True)
     perception = Perception(case, sensor=LinkSensorObstacles(robot, sensor_memory),
                             map_source=map_source,
                             oracle=OracleObstacles(lambda t: backend.obstacle_points(0.005, t)))
