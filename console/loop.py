@@ -187,7 +187,7 @@ class ControlLoop:
             self.backend.write(Command(u=u, psi_ref=result.psi_ref))
         except Exception as exc:
             self._fault = f"backend write failed: {exc}"
-            return self._halt(meas, Status.BACKEND_FAULT, self._fault, q=q)
+            return self._halt(meas, Status.BACKEND_FAULT, self._fault, q=q, obstacles=obstacles)
         self._w_dot_cmd = head_velocity_desired(q[2], v_t, v_r) if moving else np.zeros(3)
         rec = TickRecord(t=t, q=q, meas=meas, u=u, psi_ref=result.psi_ref,
                          mode=self.controller.mode_index, lifted=result.lifted, cmd=(v_t, v_r),

@@ -83,8 +83,9 @@ def run_headless(args: argparse.Namespace, progress=None) -> dict:
     return out
 
 
-def progress_bar(stream=sys.stderr):
+def progress_bar(stream=None):
     """A one-line progress bar on a terminal; None elsewhere (CI logs stay clean)."""
+    stream = stream or sys.stderr
     if not stream.isatty():
         return None
     last = [0.0]
