@@ -1,0 +1,142 @@
+"""Replay a recording in the console: the :class:`~console.loop.ControlLoop` seam
+(``snapshot()``, ``post(action)``, ``robot``, ``recordings_dir``) served from an MCAP file.
+
+Time is virtual: position = anchor + (now − anchor_wall) · speed while playing, computed when
+a snapshot is asked for, so no thread runs. Actions: ``{"type": "replay", "action": "play" |
+"pause" | "seek" | "speed", "t": s, "speed": x}``; everything that would change the robot is
+refused (a recording is read-only).
+"""
+
+from __future__ import annotations
+
+import base64
+import bisect
+import io
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from controller.robot import RobotParams, robot_from_dict
+
+from .recording import read_messages
+
+SPEEDS = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
+
+
+class ReplayError(ValueError):
+    """The action is not possible on a recording."""
+
+
+class ReplaySession:
+    """A recording opened for the console (see the module docstring)."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.recordings_dir = self.path.parent
+        self._lock = threading.Lock()
+        chans: dict[str, list] = {}
+        for topic, msg in read_messages(self.path):
+            chans.setdefault(topic, []).append(msg)
+        self.states = chans.get("/snake/state", [])
+        if not self.states:
+            raise ReplayError(f"{self.path} has no /snake/state messages: not a snake-console recording")
+        self.meta = (chans.get("/snake/meta") or [{}])[0]
+        robot = self.meta.get("robot")
+        self.robot = _robot(robot) if robot else RobotParams()
+        self.t_state = [s["t"] for s in self.states]
+        self.obstacles = chans.get("/snake/obstacles", [])
+        self.maps = chans.get("/snake/map", [])
+        self.events = chans.get("/snake/events", [])
+        self.t0, self.t1 = self.t_state[0], self.t_state[-1]
+        self._pos, self._wall, self._speed, self._playing = self.t0, time.monotonic(), 1.0, True
+        self._map_cache: tuple[int, dict] | None = None
+
+    # ---- time ------------------------------------------------------------------------
+    def position(self) -> float:
+        with self._lock:
+            if not self._playing:
+                return self._pos
+            t = self._pos + (time.monotonic() - self._wall) * self._speed
+            if t >= self.t1:  # stop at the end
+                self._pos, self._playing = self.t1, False
+                return self.t1
+            return t
+
+    def post(self, action: dict) -> None:
+        if action.get("type") != "replay":
+            raise ReplayError(f"'{action.get('type')}' is not possible on a recording (replay is read-only)")
+        kind = action.get("action")
+        now = self.position()
+        with self._lock:
+            if kind == "play":
+                self._pos = self.t0 if now >= self.t1 else now
+                self._playing = True
+            elif kind == "pause":
+                self._pos, self._playing = now, False
+            elif kind == "seek":
+                t = action.get("t")
+                if not isinstance(t, (int, float)) or not np.isfinite(t):
+                    raise ReplayError("seek needs a finite time 't' (s)")
+                self._pos = float(np.clip(t, self.t0, self.t1))
+            elif kind == "speed":
+                speed = action.get("speed")
+                if speed not in SPEEDS:
+                    raise ReplayError(f"speed must be one of {SPEEDS}")
+                self._pos, self._speed = now, float(speed)
+            else:
+                raise ReplayError(f"unknown replay action '{kind}'")
+            self._wall = time.monotonic()
+
+    # ---- the snapshot seam -----------------------------------------------------------
+    def snapshot(self) -> dict:
+        t = self.position()
+        k = max(bisect.bisect_right(self.t_state, t) - 1, 0)
+        s = dict(self.states[k])
+        obs = _latest(self.obstacles, t)
+        pts = np.array(obs["points"], float).reshape(-1, 2) if obs and obs["points"] else np.zeros((0, 2))
+        src = np.array(obs["sources"], np.uint8) if obs and obs["sources"] else np.zeros(0, np.uint8)
+        s.update({
+            "status_message": f"replay of {self.path.name}",
+            "obstacles": pts, "obstacle_sources": src, "scan_points": None,
+            "map": self._map(t), "field": self.meta.get("field"), "case": self.meta.get("case"),
+            "mode_set": (self.meta.get("controller") or {}).get("mode_set"),
+            "params": self.meta.get("controller") or {},
+            "loop": {"ticks": k + 1, "rate_hz": None, "p50_ms": None, "p99_ms": None},
+            "health": {"ok": True, "message": "replay (no robot)", "devices": {}},
+            "estop": False, "recording": None, "slam": None, "tick": k,
+            "events": [e for e in self.events if e.get("t", 0) <= t][-10:],
+            "replay": {"t": t, "start": self.t0, "end": self.t1, "playing": self._playing,
+                       "speed": self._speed, "file": self.path.name},
+        })
+        return s
+
+    def _map(self, t: float) -> dict | None:
+        m = _latest(self.maps, t)
+        if m is None:
+            return None
+        if self._map_cache is None or self._map_cache[0] != m["version"]:
+            from PIL import Image
+            img = np.asarray(Image.open(io.BytesIO(base64.b64decode(m["png_base64"]))))
+            self._map_cache = (m["version"], {"version": m["version"], "origin": m["origin"],
+                                              "resolution": m["resolution"], "image": img})
+        return self._map_cache[1]
+
+
+def _latest(messages: list[dict], t: float) -> dict | None:
+    best = None
+    for m in messages:
+        if m["t"] > t:
+            break
+        best = m
+    return best
+
+
+def _robot(d: dict) -> RobotParams:
+    known = {k: v for k, v in d.items() if k not in ("range_sensor", "laser")}
+    try:
+        return robot_from_dict({**known, "range_sensor": d.get("range_sensor", {}),
+                                "laser": d.get("laser", {})})
+    except ValueError:
+        return RobotParams(n=int(d["n"]), l=float(d["l"]), body_width=float(d["body_width"]))
