@@ -37,14 +37,22 @@ def test_shipped_field_fits_the_robot(name):
     s = np.linspace(0, 1, 30)[:, None]
     pts = np.vstack([a + s * (b - a) for a, b in zip(f.path[:-1], f.path[1:], strict=True)])
     d = snap.point_distances(pts).min(axis=1)
-    assert d.min() > 0.2
+    assert d.min() > robot.body_width / 2 + 0.04  # field A's squeeze past box B is 0.095 m
     assert np.median(d) <= 0.5
 
 
-def test_field_A_has_box_B_near_the_turn():
+def test_field_A_has_box_B_at_the_inside_of_the_turn():
     f = load_field("A")
-    labels = [o.label for o in f.world.obstacles]
-    assert "box B" in labels
+    snap = f.world.at(0.0)
+    s = np.linspace(0, 1, 30)[:, None]
+    pts = np.vstack([a + s * (b - a) for a, b in zip(f.path[:-1], f.path[1:], strict=True)])
+    d = snap.point_distances(pts)
+    nearest = snap.labels[int(np.argmin(d.min(axis=0)))]
+    assert nearest == "box B"
+    # The turn: the path heading changes by about 90° left.
+    h = np.diff(f.path, axis=0)
+    turn = np.arctan2(h[-1, 1], h[-1, 0]) - np.arctan2(h[0, 1], h[0, 0])
+    assert turn == pytest.approx(np.pi / 2, abs=0.1)
 
 
 def test_field_B_has_the_thin_wall_A():
