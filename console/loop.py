@@ -41,6 +41,7 @@ from hardware.backend import Backend, Command, SimClock
 from .loop_stats import PeriodStats
 from .perception import Perception
 from .recording import Recorder
+from .scheduler import AheadScheduler
 from .telemetry import TickRecord, foxglove_links, state_message
 
 MAP_PERIOD = 5.0
@@ -67,7 +68,7 @@ class ControlLoop:
                  command_source: CommandSource, pose_source, perception: Perception,
                  rate: float = 100.0, recordings_dir: str | Path = "recordings",
                  meta: dict | None = None, reset_hook: Callable[[], np.ndarray] | None = None,
-                 w0: np.ndarray | None = None):
+                 w0: np.ndarray | None = None, scheduler: AheadScheduler | None = None):
         self.backend, self.robot = backend, robot
         self.controller = Controller(robot, params)
         self.command_source, self.pose, self.perception = command_source, pose_source, perception
@@ -75,6 +76,8 @@ class ControlLoop:
         self.recordings_dir = Path(recordings_dir)
         self.meta = meta or {}
         self.reset_hook = reset_hook
+        self.scheduler = scheduler
+        """None: select inline at t_k (simulated clock); else ahead in a worker process."""
         self.recorder: Recorder | None = None
         self.stats = PeriodStats()
         self.events: list[dict] = []
@@ -94,6 +97,7 @@ class ControlLoop:
         """Called with every tick's record (analysis, progress); keep them cheap."""
         self.pose.reset(np.zeros(3) if w0 is None else w0)
         self._psi_ref = np.zeros(robot.n - 1)
+        self._u_last = np.zeros(robot.n - 1)
 
     # ---- lifecycle -------------------------------------------------------------------
     def start(self) -> None:
@@ -101,10 +105,14 @@ class ControlLoop:
             self.backend.configure()
         if self.backend.state.value != "active":
             self.backend.activate()
+        if self.scheduler is not None:
+            self.scheduler.start()
         self.t0 = self.backend.clock.now()
 
     def shutdown(self) -> None:
         """Stop the robot, torque off, close the recording. Each step runs even if one fails."""
+        if self.scheduler is not None:
+            self.scheduler.close()
         steps = (self.backend.stop, self.backend.deactivate, self.stop_recording)
         if self.backend.state.value != "active":
             steps = steps[1:] if self.backend.state.value == "error" else steps[2:]
@@ -176,13 +184,21 @@ class ControlLoop:
         if cmd_status in (Status.E_STOP, Status.STALE_COMMAND, Status.BAD_INPUT):
             return self._halt(meas, cmd_status, cmd_status.message, q=q, obstacles=obstacles)
         moving = v_t != 0.0 or v_r != 0.0
-        result, sel = self.controller.step(t, q, (v_t, v_r), index, self.dt)
+        inline = True
+        if self.scheduler is not None:
+            ahead, inline = self.scheduler.poll(t, q, self._u_last, (v_t, v_r),
+                                                obstacles.points_map, self.controller)
+            if ahead is not None:
+                self.controller.adopt(t, ahead)
+        result, sel = self.controller.step(t, q, (v_t, v_r), index, self.dt, select=inline)
+        sel = sel if sel is not None else (ahead if self.scheduler is not None else None)
         if sel is not None and (self.last is None or sel.lifted != self.last.lifted):
             self._event("mode_switch", t=t, mode=sel.index, lifted=sorted(sel.lifted),
                         selection=sel.table(self.controller.modes), status=sel.status.value)
         u = result.u if moving and not result.status.halts else np.zeros(n - 1)
         status = result.status if moving or result.status.halts else Status.IDLE
         self._psi_ref = result.psi_ref
+        self._u_last = u
         try:
             self.backend.write(Command(u=u, psi_ref=result.psi_ref))
         except Exception as exc:
@@ -364,7 +380,9 @@ class ControlLoop:
             "obstacle_sources": (rec.obstacles.sources if rec.obstacles is not None
                                  else np.zeros(0, np.uint8)),
             "case": self.perception.case, "mode_set": self.controller.params.mode_set,
-            "params": self.controller.params.to_dict(), "loop": self.stats.summary(self.tick_count),
+            "params": self.controller.params.to_dict(),
+            "loop": {**self.stats.summary(self.tick_count),
+                     "late_switches": 0 if self.scheduler is None else self.scheduler.late},
             "health": {"ok": health.ok, "message": health.message, "devices": health.devices},
             "estop": rec.status is Status.E_STOP, "events": self.events[-10:],
             "recording": None if self.recorder is None else {

@@ -116,10 +116,12 @@ class Controller:
         self.next_switch = (k + 1) * self.params.dT
 
     def step(self, t: float, q: np.ndarray, cmd: tuple[float, float],
-             obstacles: ObstacleIndex, dt: float) -> tuple[StepResult, Selection | None]:
-        """One tick at time t (s): mode selection if t_k is due, then the joint law."""
+             obstacles: ObstacleIndex, dt: float,
+             select: bool = True) -> tuple[StepResult, Selection | None]:
+        """One tick at time t (s): mode selection if t_k is due (and ``select``; a caller that
+        runs the selection elsewhere passes False and calls :meth:`adopt`), then the joint law."""
         sel = None
-        if self.due(t) and np.all(np.isfinite(q)):
+        if select and self.due(t) and np.all(np.isfinite(q)):
             sel = self.select(t, q, cmd, obstacles)
         result = joint_step(q, self.lifted, cmd, obstacles, self.robot, self.params, dt)
         if sel is not None and sel.status is Status.NO_FEASIBLE_MODE and result.status is Status.OK:

@@ -1,0 +1,27 @@
+"""Mode selection ahead of t_k in a worker process, on a wall clock (the live console).
+
+Whether every switch is on time depends on the machine's load: that is measured by the loop
+benchmark (``python -m bench --only loop``), not asserted here.
+"""
+
+import asyncio
+
+from console.scheduler import AheadScheduler
+from console.session import build_sim_session
+from controller.params import ControllerParams
+from hardware.backend import WallClock
+
+
+def test_full_mode_set_selections_run_in_the_worker_while_the_loop_ticks():
+    s = build_sim_session("A", case=1, pose="truth", clock=WallClock(),
+                          params=ControllerParams(mode_set="full", dT=0.5))
+    sched = AheadScheduler()
+    s.loop.scheduler = sched
+    asyncio.run(s.loop.run(duration=3.2))
+    switches = [e for e in s.loop.events if e["type"] == "mode_switch"]
+    assert sched.jobs >= 4  # t_k = 0.5, 1.0, ... from the worker (t = 0 inline)
+    assert sched.late <= sched.jobs and sched.last_duration > 0
+    for e in switches:
+        assert len(e["selection"]) == 219
+        assert e["mode"] == -1 or e["selection"][e["mode"]]["rejected"] is None
+    assert s.loop.snapshot()["loop"]["late_switches"] == sched.late
