@@ -1,0 +1,47 @@
+"""The live console: the control loop in its own thread and event loop, the web app in
+uvicorn's. The two meet only through the loop's thread-safe ``snapshot()``/``post()`` and the
+teleop gate, so a slow browser or a big JSON reply never delays a tick (DESIGN §10).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import threading
+from typing import Any
+
+from .loop import ControlLoop
+
+
+class LoopThread:
+    """Runs ``ControlLoop.run()`` in a daemon thread with its own asyncio loop."""
+
+    def __init__(self, loop: ControlLoop, duration: float | None = None):
+        self.loop, self.duration = loop, duration
+        self.error: BaseException | None = None
+        self._thread = threading.Thread(target=self._main, name="control-loop", daemon=True)
+
+    def _main(self) -> None:
+        try:
+            asyncio.run(self.loop.run(duration=self.duration))
+        except BaseException as exc:  # reported to the console; the robot was stopped by run()
+            self.error = exc
+
+    def start(self) -> LoopThread:
+        self._thread.start()
+        return self
+
+    def stop(self, timeout: float = 5.0) -> None:
+        self.loop.stop()
+        self._thread.join(timeout)
+
+    @property
+    def alive(self) -> bool:
+        return self._thread.is_alive()
+
+
+def console_app(loop: ControlLoop, gate: Any, settings: Any):
+    """The FastAPI app with the control loop started and stopped by its lifespan."""
+    from .web import create_app
+
+    runner = LoopThread(loop)
+    return create_app(loop, gate, settings, on_startup=[runner.start], on_shutdown=[runner.stop]), runner
