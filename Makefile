@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml
 	@touch $@
 
 demo: $(STAMP)
-	$(VENV)/bin/snake-console rollout
+	$(VENV)/bin/snake-console demo
 
 # Debian's chromium for the browser tests (never a downloaded browser build).
 chromium:
