@@ -136,18 +136,35 @@ def main(args: argparse.Namespace) -> int:
     if has_truth:
         okt = np.isfinite(q_true).all(axis=1)
         ax.plot(q_true[okt, 0], q_true[okt, 1], color="tab:green", lw=1, ls="--", label="head (true)")
-    next_t = 0.0
-    for s in states:
-        if s["t"] < next_t or s.get("q") is None or None in s["q"]:
+    collided = {}
+    for k, st in enumerate(states):  # the first state of every collision onset
+        for link, _ in st.get("collisions") or []:
+            collided.setdefault(link, k)
+    hits = sorted(set(collided.values()))
+    drawn = [k for k, st in enumerate(states) if st["t"] >= 0]
+    marks, next_t = [], 0.0
+    for k in drawn:
+        if states[k]["t"] >= next_t:
+            marks.append(k)
+            next_t = states[k]["t"] + args.every
+    for k in sorted(set(marks) | set(hits)):
+        st = states[k]
+        if st.get("q") is None or None in st["q"]:
             continue
-        next_t = s["t"] + args.every
-        qq = np.array(s["q"], float)
+        qq = np.array(st["q"], float)
         th = link_angles(qq)
         front, rear = link_ends(link_centers(qq, l), th, l)
-        lifted = set(s.get("lifted") or [])
+        lifted = set(st.get("lifted") or [])
+        hit = k in hits
+        touching = {c[0] for c in st.get("collisions") or []}
         for i in range(n):
-            ax.plot([front[i, 0], rear[i, 0]], [front[i, 1], rear[i, 1]], lw=3,
-                    color="magenta" if (i + 1) in lifted else "0.3", solid_capstyle="butt")
+            color = "red" if hit and (i + 1) in touching else (
+                "magenta" if (i + 1) in lifted else "0.35")
+            ax.plot([front[i, 0], rear[i, 0]], [front[i, 1], rear[i, 1]], lw=3 if hit else 2,
+                    color=color, alpha=1.0 if hit else 0.55, solid_capstyle="butt")
+    if hits:
+        ax.plot([], [], color="red", lw=3, label="link touching an obstacle (onset)")
+    ax.plot([], [], color="magenta", lw=2, label="lifted link")
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
