@@ -23,9 +23,13 @@ from dataclasses import fields, replace
 
 # Per-format defaults (see docs/slam.md for the reasons).
 FORMAT_DEFAULTS = {
-    # MIT CSAIL: a building ~50 m × 45 m seen with 40 m beams; 0.05 m cells, 2048 cells = 102 m.
-    "carmen": {"resolution": 0.05, "size": 2048, "levels": 3, "laser_max_dist": 40.0},
-    # exp2.dat: URG-04LX (4 m), rooms and a corridor; 0.025 m cells, 2048 cells = 51 m.
+    # MIT CSAIL: a building ~55 m × 45 m driven from one end, 40 m beams, 5 Hz scans and fast
+    # turns: 0.05 m cells, 2560 cells = 128 m (the start is the map centre), heading search
+    # ±0.45 rad, a second start from the last pose when odometry is used.
+    "carmen": {"resolution": 0.05, "size": 2560, "levels": 3, "laser_max_dist": 40.0,
+               "search_half_width": 0.45, "restart_from_last": True},
+    # exp2.dat: URG-04LX (4 m), 10 Hz, ~15 m × 13 m of rooms: 0.025 m cells, 2048 cells = 51 m.
+    # Over half its beams read 0 (no return), too few for the heading search to be safe.
     "dat": {"resolution": 0.025, "size": 2048, "levels": 3, "laser_max_dist": 4.0},
 }
 
@@ -59,6 +63,8 @@ def build_config(fmt: str, args: argparse.Namespace):
         default = getattr(SlamConfig(), key)
         if isinstance(default, tuple):
             values[key] = tuple(float(v) for v in raw.split(","))
+        elif isinstance(default, bool):
+            values[key] = raw.strip().lower() in ("1", "true", "yes", "on")
         else:
             values[key] = type(default)(raw)
     for key in ("resolution", "size", "levels"):

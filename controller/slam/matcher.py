@@ -65,14 +65,25 @@ def _linearise(prob: np.ndarray, pose_cell: np.ndarray, points_cell: np.ndarray
     return float(r @ r), J, r, m
 
 
-def _solve(J: np.ndarray, r: np.ndarray, max_rotation_step: float
+def _solve(J: np.ndarray, r: np.ndarray, max_rotation_step: float,
+           W: np.ndarray | None = None, prior_err: np.ndarray | None = None
            ) -> tuple[np.ndarray, np.ndarray]:
-    """Gauss–Newton step ``H⁻¹ Jᵀr`` (eq. 12) with the rotation clamped; zero if H is singular."""
+    """Gauss–Newton step ``H⁻¹ Jᵀr`` (eq. 12) with the rotation clamped; zero if H is singular.
+
+    With a motion prior (weight ``W``, 3×3, and ``prior_err = ξ − ξ_prior``) the step is that of
+    the MAP cost, ``(H + W) Δξ = Jᵀr − W (ξ − ξ_prior)``.
+    """
     H = J @ J.T
-    if H[0, 0] == 0.0 or H[1, 1] == 0.0:
+    g = J @ r
+    if W is not None:
+        A = H + W
+        g = g - W @ prior_err
+    else:
+        A = H
+    if A[0, 0] == 0.0 or A[1, 1] == 0.0:
         return np.zeros(3), H
     try:
-        delta = np.linalg.solve(H, J @ r)
+        delta = np.linalg.solve(A, g)
     except np.linalg.LinAlgError:
         return np.zeros(3), H
     delta[2] = np.clip(delta[2], -max_rotation_step, max_rotation_step)
@@ -100,52 +111,88 @@ def gauss_newton_step(prob: np.ndarray, pose_cell: np.ndarray, points_cell: np.n
     return delta, H, float(m.mean()) if len(m) else 0.0
 
 
+def _prior_weight(level: GridLevel, prior_sigma: tuple[float, float] | None
+                  ) -> np.ndarray | None:
+    """Prior weight in a level's cell units from (σ_xy m, σ_θ rad); None when off."""
+    if prior_sigma is None or prior_sigma[0] <= 0 or prior_sigma[1] <= 0:
+        return None
+    s_cell = prior_sigma[0] / level.resolution
+    return np.diag([1.0 / s_cell ** 2, 1.0 / s_cell ** 2, 1.0 / prior_sigma[1] ** 2])
+
+
+def _prior_cost(W: np.ndarray | None, err: np.ndarray) -> float:
+    return 0.0 if W is None else float(err @ W @ err)
+
+
 def match_level(level: GridLevel, pose_world: np.ndarray, points_base: np.ndarray,
                 steps: int, tol_cell: float = 0.01, tol_rad: float = 5e-4,
-                max_rotation_step: float = 0.2, max_halvings: int = 3
-                ) -> tuple[np.ndarray, np.ndarray, float, int]:
+                max_rotation_step: float = 0.2, max_halvings: int = 3,
+                prior_world: np.ndarray | None = None,
+                prior_sigma: tuple[float, float] | None = None
+                ) -> tuple[np.ndarray, np.ndarray, float, int, float]:
     """Gauss–Newton on one level with a backtracking step control.
 
     The bilinear map has kinks at cell borders; a wall of end points lying along one row of cells
     crosses such a kink all at once and the plain step of eq. 12 then jumps back and forth
-    (a two-cycle that never reaches the minimum). So a step is accepted only if it lowers
-    ``Σ(1 − M)²``, else it is halved up to ``max_halvings`` times; the evaluation at the accepted
-    pose is reused for the next step, so an accepted step costs one interpolation of all beams.
+    (a two-cycle that never reaches the minimum). So a step is accepted only if it lowers the
+    cost, else it is halved up to ``max_halvings`` times; the evaluation at the accepted pose is
+    reused for the next step, so an accepted step costs one interpolation of all beams.
+
+    Optional motion prior (not in hector): with ``prior_world`` (x m, y m, θ rad) and
+    ``prior_sigma = (σ_xy m, σ_θ rad)`` the cost is
+    ``Σ(1 − M)² + (ξ − ξ_p)ᵀ diag(σ_xy⁻², σ_xy⁻², σ_θ⁻²) (ξ − ξ_p)``, which keeps the pose
+    where the scan does not constrain it (a long corridor, an open hall).
 
     ``points_base`` are the end points in the base frame in m, shape (N, 2). Returns
-    (pose_world, H, mean M, steps taken).
+    (pose_world, H, mean M, steps taken, final cost).
     """
     pose = level.pose_world_to_cell(pose_world)
     pts = points_base / level.resolution
+    W = _prior_weight(level, prior_sigma) if prior_world is not None else None
+    prior = level.pose_world_to_cell(prior_world) if W is not None else None
+
+    def prior_err(p: np.ndarray) -> np.ndarray | None:
+        if prior is None:
+            return None
+        e = p - prior
+        e[2] = (e[2] + np.pi) % (2 * np.pi) - np.pi
+        return e
+
     cost, J, r, m = _linearise(level.prob, pose, pts)
+    pe = prior_err(pose)
+    cost += _prior_cost(W, pe) if W is not None else 0.0
     H = np.zeros((3, 3))
     taken = 0
     for _ in range(steps):
-        delta, H = _solve(J, r, max_rotation_step)
+        delta, H = _solve(J, r, max_rotation_step, W, pe)
         taken += 1
         accepted = False
         for _ in range(max_halvings + 1):
             trial = pose + delta
             c_new, J_new, r_new, m_new = _linearise(level.prob, trial, pts)
+            pe_new = prior_err(trial)
+            if W is not None:
+                c_new += _prior_cost(W, pe_new)
             if c_new < cost:
-                pose, cost, J, r, m = trial, c_new, J_new, r_new, m_new
+                pose, cost, J, r, m, pe = trial, c_new, J_new, r_new, m_new, pe_new
                 accepted = True
                 break
             delta = 0.5 * delta
         if not accepted or (abs(delta[0]) < tol_cell and abs(delta[1]) < tol_cell
                             and abs(delta[2]) < tol_rad):
             break
-    return level.pose_cell_to_world(pose), H, float(m.mean()) if len(m) else 0.0, taken
+    return level.pose_cell_to_world(pose), H, float(m.mean()) if len(m) else 0.0, taken, cost
 
 
 def search_rotation(level: GridLevel, pose_world: np.ndarray, points_base: np.ndarray,
-                    half_width: float, step: float) -> np.ndarray:
+                    half_width: float, step: float, sigma_theta: float = 0.0) -> np.ndarray:
     """Best heading of ``pose_world`` among ``θ + k·step``, ``|k·step| ≤ half_width`` (rad).
 
     A brute-force pre-step, not in hector: Gauss–Newton only converges within about a cell of the
     coarsest level, which a fast turn with a poor odometry heading (a few degrees at 20 m
-    ranges) exceeds. All candidate headings are scored at once by ``Σ(1 − M)²`` on ``level``; the
-    guess itself is kept unless another heading is strictly better.
+    ranges) exceeds. All candidate headings are scored at once by ``Σ(1 − M)²`` on ``level``
+    (plus ``(Δθ / σ_θ)²`` when ``sigma_theta > 0``); the guess is kept unless another heading is
+    strictly better.
     """
     if half_width <= 0 or step <= 0 or len(points_base) == 0:
         return np.asarray(pose_world, dtype=float).copy()
@@ -159,6 +206,8 @@ def search_rotation(level: GridLevel, pose_world: np.ndarray, points_base: np.nd
     y = s * pts[:, 0] + c * pts[:, 1] + pose[1]
     m, _, _ = interpolate(level.prob, x.ravel(), y.ravel())
     cost = ((1.0 - m.reshape(x.shape)) ** 2).sum(axis=1)
+    if sigma_theta > 0:
+        cost = cost + (offsets / sigma_theta) ** 2
     best = int(np.argmin(cost))
     out = np.asarray(pose_world, dtype=float).copy()
     out[2] += offsets[best]
@@ -167,7 +216,9 @@ def search_rotation(level: GridLevel, pose_world: np.ndarray, points_base: np.nd
 
 def match(grid_map: MultiResolutionMap, pose_world: np.ndarray, points_base: np.ndarray,
           coarse_steps: int = 10, fine_steps: int = 10, search_half_width: float = 0.0,
-          search_step: float = np.deg2rad(1.0)) -> MatchResult:
+          search_step: float = np.deg2rad(1.0),
+          prior_sigma: tuple[float, float] | None = None,
+          extra_starts: list[np.ndarray] | tuple = ()) -> MatchResult:
     """Match a scan against all levels, coarse to fine (hector ``MapRepMultiMap::matchData``).
 
     Parameters
@@ -178,18 +229,51 @@ def match(grid_map: MultiResolutionMap, pose_world: np.ndarray, points_base: np.
     coarse_steps, fine_steps : maximum Gauss–Newton steps per coarse level / on the finest level.
     search_half_width, search_step : optional heading search on the coarsest level before
         Gauss–Newton (rad; 0 = off, as in hector), see ``search_rotation``.
+    prior_sigma : (σ_xy m, σ_θ rad) of a motion prior centred on ``pose_world`` (the guess);
+        None = off (pure hector), see ``match_level``.
+    extra_starts : further initial guesses (e.g. the last pose when ``pose_world`` comes from
+        odometry that may have glitched).
+
+    Every start is refined coarse to fine; with the heading search on, so is the best coarse
+    heading around it. The hypothesis with the lowest final cost on the finest level wins, so an
+    extra hypothesis only replaces the plain match where the scan fits it better.
     """
     pose = np.asarray(pose_world, dtype=float).copy()
     if len(points_base) == 0:
         return MatchResult(pose, np.zeros((3, 3)), 0.0, 0)
-    pose = search_rotation(grid_map.levels[-1], pose, points_base, search_half_width,
-                           search_step)
+    prior = pose.copy() if prior_sigma is not None else None
+    sigma_theta = prior_sigma[1] if prior_sigma is not None else 0.0
+    best = None
+    total = 0
+    for start in (pose, *[np.asarray(s, dtype=float) for s in extra_starts]):
+        hyps = [start]
+        if search_half_width > 0:
+            turned = search_rotation(grid_map.levels[-1], start, points_base,
+                                     search_half_width, search_step, sigma_theta)
+            if turned[2] != start[2]:
+                hyps.append(turned)
+        for h in hyps:
+            res = _coarse_to_fine(grid_map, h, points_base, coarse_steps, fine_steps, prior,
+                                  prior_sigma)
+            total += res[3]
+            if best is None or res[4] < best[4]:
+                best = res
+    out, H, score, _, _ = best
+    out[2] = (out[2] + np.pi) % (2 * np.pi) - np.pi
+    return MatchResult(out, H, score, total)
+
+
+def _coarse_to_fine(grid_map: MultiResolutionMap, pose: np.ndarray, points_base: np.ndarray,
+                    coarse_steps: int, fine_steps: int, prior: np.ndarray | None,
+                    prior_sigma: tuple[float, float] | None):
+    """Levels coarsest to finest; returns (pose_world, H, score, steps, final cost)."""
     H = np.zeros((3, 3))
     score = 0.0
     total = 0
+    cost = 0.0
     for i in range(len(grid_map.levels) - 1, -1, -1):
         steps = fine_steps if i == 0 else coarse_steps
-        pose, H, score, taken = match_level(grid_map.levels[i], pose, points_base, steps)
+        pose, H, score, taken, cost = match_level(grid_map.levels[i], pose, points_base, steps,
+                                                  prior_world=prior, prior_sigma=prior_sigma)
         total += taken
-    pose[2] = (pose[2] + np.pi) % (2 * np.pi) - np.pi
-    return MatchResult(pose, H, score, total)
+    return pose, H, score, total, cost

@@ -128,6 +128,10 @@ class SlamConfig:
     coarse_steps, fine_steps : Gauss–Newton steps per coarse level / on the finest level
         (hector uses 1 + 3 and 1 + 5 fixed steps; ours stop early when converged).
     search_half_width, search_step : heading search before matching, rad (0 = off).
+    prior_sigma_xy, prior_sigma_theta : m, rad; when both > 0 and a motion prior
+        (``delta_base``) is given, the match is pulled towards it (0 = off, pure hector).
+    restart_from_last : with a motion prior, also start a match from the last pose and keep the
+        better fit (guards against odometry glitches: stalls, jumps, late headings).
     center_world : world position (m) of the map centre (the first pose is the world origin).
     """
 
@@ -145,6 +149,9 @@ class SlamConfig:
     fine_steps: int = 10
     search_half_width: float = 0.0
     search_step: float = 0.0175
+    prior_sigma_xy: float = 0.0
+    prior_sigma_theta: float = 0.0
+    restart_from_last: bool = False
     center_world: tuple[float, float] = (0.0, 0.0)
 
 
@@ -203,11 +210,16 @@ class SlamProcessor:
         else:
             guess = self.pose_world
         result = None
+        use_prior = (delta_base is not None and cfg.prior_sigma_xy > 0
+                     and cfg.prior_sigma_theta > 0)
+        sigma = (cfg.prior_sigma_xy, cfg.prior_sigma_theta) if use_prior else None
         if self._last_update_pose is None:
             pose = guess.copy()
         else:
             result = match(self.map, guess, points_base, cfg.coarse_steps, cfg.fine_steps,
-                           cfg.search_half_width, cfg.search_step)
+                           cfg.search_half_width, cfg.search_step, sigma,
+                           (self.pose_world,) if (cfg.restart_from_last
+                                                  and delta_base is not None) else ())
             pose = result.pose_world
         self.pose_world = pose
         updated = False

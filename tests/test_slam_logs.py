@@ -1,0 +1,146 @@
+"""Log readers and SLAM on the shared real logs (/work/shared/data/slam, ../shared/data in CI).
+
+The MIT CSAIL run is the Freiburg benchmark: the translational relation error must clearly beat
+the published scan-matching figure (0.106 m) and reach the particle-filter level (0.049 m).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from console.commands import slam as slam_cmd
+from controller.slam import relation_error
+from controller.slam.logs import (
+    WheelOdometry,
+    detect_format,
+    read_carmen,
+    read_dat,
+    read_relations,
+)
+
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "slam"
+needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=f"shared SLAM logs not found at {DATA}")
+
+FLASER = ("FLASER 3 1.00 81.91 2.50 1.0 2.0 0.5 1.1 2.1 0.6 1134864629.895182 nohost "
+          "424.077432\n")
+
+
+# -- parsers on small synthetic files (always run) ------------------------------------------------
+def test_carmen_parser_takes_ipc_timestamp_and_odometry(tmp_path):
+    f = tmp_path / "a.clf"
+    f.write_text("# comment\nPARAM x 1\nODOM 1 2 3 0 0 0 5.0 h 5.0\n" + FLASER)
+    assert detect_format(f) == "carmen"
+    (rec,) = read_carmen(f)
+    assert rec.timestamp == 1134864629.895182
+    assert rec.scan.ranges.tolist() == [1.0, 81.91, 2.5]
+    assert rec.scan.angles == pytest.approx([-np.pi / 2, 0.0, np.pi / 2])
+    assert rec.odom_pose.tolist() == [1.1, 2.1, 0.6]
+    assert rec.scan.range_max < 81.91                # the no-return code is dropped
+
+
+def test_dat_parser_layout_and_wheel_odometry(tmp_path):
+    n = 682
+    rows = []
+    for k, (left, right) in enumerate(((1000, 1000), (1000 + 2000, 1000 + 2000),
+                                       (3000 - 100, 3000 + 100))):
+        ranges = np.full(n, 1500)
+        ranges[:5] = 0
+        rows.append(" ".join(map(str, [1_000_000 * k + 5, 0, left, right] + [0] * 20
+                                   + ranges.tolist() + [7])))
+    f = tmp_path / "b.dat"
+    f.write_text("\n".join(rows) + "\n")
+    assert detect_format(f) == "dat"
+    recs = read_dat(f)
+    assert [r.timestamp for r in recs] == pytest.approx([5e-6, 1.000005, 2.000005])
+    assert recs[0].scan.ranges.shape == (n,)
+    assert recs[0].scan.ranges[10] == pytest.approx(1.5)
+    assert (recs[0].scan.ranges[:5] == 0).all()
+    fov = np.deg2rad(240.0)
+    assert recs[0].scan.angles[[0, -1]] == pytest.approx([-fov / 2, fov / 2])
+    # one wheel revolution straight ahead = 2π · 0.077 m
+    assert recs[1].odom_pose == pytest.approx([2 * np.pi * 0.077, 0.0, 0.0])
+    dth = (200 * 2 * np.pi * 0.077 / 2000) / (2 * 0.165)
+    assert recs[2].odom_pose[2] == pytest.approx(dth)
+    assert WheelOdometry().integrate([0, 0], [0, 0]).shape == (2, 3)
+
+
+# -- the real logs -----------------------------------------------------------------------------
+@needs_data
+def test_real_logs_parse():
+    recs = read_carmen(DATA / "mit-csail.clf")
+    assert len(recs) == 1988
+    assert all(r.scan.ranges.shape == (361,) for r in recs)
+    times = np.array([r.timestamp for r in recs])
+    assert np.all(np.diff(times) > 0)
+    rel = read_relations(DATA / "mit-csail.relations")
+    assert rel.shape == (1172, 8)
+    t = rel[:, :2].ravel()
+    k = np.searchsorted(times, t).clip(1, len(times) - 1)
+    gap = np.minimum(np.abs(times[k] - t), np.abs(times[k - 1] - t))
+    assert gap.max() < 1e-4                         # every relation time is a scan time
+    dat = read_dat(DATA / "exp2.dat")
+    assert len(dat) == 641
+    assert dat[0].scan.ranges.shape == (682,)
+    assert np.all(np.diff([r.timestamp for r in dat]) > 0)
+
+
+def _run_cli(log: Path, tmp_path: Path, *extra: str) -> tuple[int, str]:
+    parser = argparse.ArgumentParser()
+    slam_cmd.add_arguments(parser)
+    args = parser.parse_args([str(log), "--quiet", *extra])
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        rc = slam_cmd.main(args)
+    return rc, out.getvalue()
+
+
+@needs_data
+@pytest.mark.slow
+@pytest.mark.parametrize("odometry", [True, False], ids=["odometry", "scan-only"])
+def test_mit_csail_relation_error_beats_published_scan_matching(tmp_path, odometry):
+    traj = tmp_path / "traj.txt"
+    png = tmp_path / "map.png"
+    extra = ["--relations", str(DATA / "mit-csail.relations"), "--out", str(traj),
+             "--map", str(png)] + (["--odometry"] if odometry else [])
+    rc, stdout = _run_cli(DATA / "mit-csail.clf", tmp_path, *extra)
+    assert rc == 0
+    last = stdout.strip().splitlines()[-1]
+    assert last.startswith("translation ")
+    data = np.loadtxt(traj)
+    assert data.shape == (1988, 4)
+    assert data[0, 0] == pytest.approx(1134864629.895182, abs=1e-6)
+    err = relation_error(data[:, 0], data[:, 1:], read_relations(DATA / "mit-csail.relations"))
+    assert f"{err.trans_mean:.4f}" in last
+    # published (Kümmerle et al. 2009): scan matching 0.106 ± 0.325 m, RBPF 0.049 ± 0.049 m
+    assert err.trans_mean < 0.05
+    assert err.trans_std < 0.1
+    assert err.rot_mean_deg < 1.0
+    assert png.stat().st_size > 10_000
+
+
+@needs_data
+@pytest.mark.slow
+def test_exp2_runs_and_counts_no_return_beams(tmp_path):
+    from controller.slam import SlamConfig
+
+    recs = read_dat(DATA / "exp2.dat")
+    cfg = SlamConfig(**slam_cmd.FORMAT_DEFAULTS["dat"])
+    times, poses, proc = slam_cmd.run(recs, cfg, use_odometry=True)
+    zeros = sum(int((r.scan.ranges == 0).sum()) for r in recs)
+    assert proc.stats.zero == zeros > 0
+    assert proc.stats.total == 641 * 682
+    assert proc.stats.used + proc.stats.dropped == proc.stats.total
+    assert np.isfinite(poses).all()
+    # the path length agrees with the wheel odometry within 10 %
+    odo = np.array([r.odom_pose for r in recs])
+    l_odo = np.hypot(*np.diff(odo[:, :2], axis=0).T).sum()
+    l_slam = np.hypot(*np.diff(poses[:, :2], axis=0).T).sum()
+    assert abs(l_slam / l_odo - 1.0) < 0.1
+    slam_cmd.save_map_png(proc, str(tmp_path / "exp2.png"), poses)
+    assert (tmp_path / "exp2.png").stat().st_size > 10_000
