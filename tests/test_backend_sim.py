@@ -298,3 +298,26 @@ def test_autopilot_pure_pursuit_limits_and_goal():
     assert ap.progress == pytest.approx(1.0)
     assert ap.command(np.array([2.9, 0.05, np.pi])) == (0.0, 0.0) and ap.done
     assert ap.command(np.array([0.0, 0.0, np.pi])) == (0.0, 0.0)  # latched
+
+
+def test_device_failure_puts_the_backend_in_error_until_reconfigured():
+    class Flaky(SimBackend):
+        fail = True
+
+        def _on_read(self):
+            if self.fail:
+                raise OSError("bus timeout")
+            return super()._on_read()
+
+    sim = Flaky("A")
+    sim.configure()
+    sim.activate()
+    with pytest.raises(OSError):
+        sim.read()
+    assert sim.state is BackendState.ERROR and not sim.health().ok
+    with pytest.raises(LifecycleError):
+        sim.write(Command(u=ZERO, psi_ref=ZERO))
+    sim.fail = False
+    sim.configure()
+    assert sim.state is BackendState.INACTIVE and sim.health().ok
+    sim.read()
