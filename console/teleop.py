@@ -319,9 +319,11 @@ class TeleopGate:
     def command(self, now: float | None = None) -> tuple[float, float, Status]:
         """The operator command for this tick: ``(v_t, v_r, status)``; zero unless OK.
 
-        ``now`` is the control loop's monotonic time (s), same clock as the gate's.
+        ``now`` is the control loop's ``time.monotonic()`` (s). The gate never judges a
+        command fresher than its own clock does (``max(now, clock())``), so a caller on
+        another clock can only make commands stale, never keep a dead one alive.
         """
-        now = self._clock() if now is None else now
+        now = self._clock() if now is None else max(float(now), self._clock())
         with self._lock:
             if self._estop:
                 return 0.0, 0.0, Status.E_STOP

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -236,13 +237,59 @@ def make_standin_loop(field: str, case: int, gate: TeleopGate, recordings_dir: P
     return LoopHandle(loop, [loop.start], [loop.stop])
 
 
-# The one line to change when console.loop.ControlLoop and hardware.sim exist: a function with
-# this signature that builds ControlLoop(simulator on `field`, case, command_source=gate.command,
-# recordings_dir=...) and returns LoopHandle(loop, [start hooks], [stop hooks]).
+def make_real_loop(field: str, case: int, gate: TeleopGate, recordings_dir: Path,
+                   **kwargs: Any) -> LoopHandle:
+    """console.loop.ControlLoop on hardware.sim at wall-clock rate, in its own thread and
+    asyncio loop (so the web server's event loop never delays a tick)."""
+    import asyncio
+
+    from console.session import build_sim_session
+    from hardware.backend import WallClock
+
+    session = build_sim_session(field=field, case=case, autopilot=False,
+                                command_source=gate.command, clock=WallClock(),
+                                recordings_dir=recordings_dir, **kwargs)
+    loop = session.loop
+    thread = threading.Thread(target=lambda: asyncio.run(loop.run()), name="control-loop",
+                              daemon=True)
+
+    def start() -> None:
+        thread.start()
+        deadline = time.monotonic() + 10
+        while not loop.snapshot() and time.monotonic() < deadline:
+            time.sleep(0.01)
+
+    def stop() -> None:
+        loop.stop()
+        thread.join(10)
+
+    return LoopHandle(loop, [start], [stop])
+
+
+# The one line that chooses the control loop behind every web test: make_standin_loop (a
+# kinematic stand-in with the ControlLoop seam) or make_real_loop (console.loop.ControlLoop on
+# the simulator). SNAKE_WEB_LOOP=real|standin overrides it for one run.
 LOOP_FACTORY: Callable[..., LoopHandle] = make_standin_loop
+if os.environ.get("SNAKE_WEB_LOOP"):
+    LOOP_FACTORY = {"real": make_real_loop, "standin": make_standin_loop}[
+        os.environ["SNAKE_WEB_LOOP"]]
 
 
 # -- the console factory -----------------------------------------------------------------------
+def _record_actions(loop: Any) -> None:
+    """Wrap ``loop.post`` so tests can see which actions the console posted and the loop
+    accepted (``loop.actions_posted``), whichever loop it is."""
+    posted: list[dict[str, Any]] = []
+    inner = loop.post
+
+    def post(action: dict[str, Any]) -> None:
+        inner(action)
+        posted.append(dict(action))
+
+    loop.post = post
+    loop.actions_posted = posted
+
+
 @dataclass
 class RunningConsole:
     loop: Any
@@ -279,6 +326,7 @@ def make_console(tmp_path: Path) -> Iterator[Callable[..., RunningConsole]]:
         gate = TeleopGate(limits or Limits())
         handle = LOOP_FACTORY(field, case, gate, tmp_path / f"recordings{len(running)}",
                               **kwargs)
+        _record_actions(handle.loop)
         settings = ConsoleSettings(host=host, port=0, token=token, scene=scene)
         app = create_app(handle.loop, gate, settings, on_startup=handle.on_startup,
                          on_shutdown=handle.on_shutdown)

@@ -210,7 +210,15 @@ def test_stale_command_times_out(gate: TeleopGate, clock: Clock):
     assert gate.command()[2] is Status.OK
     clock.t += 0.02
     assert gate.command() == (0.0, 0.0, Status.STALE_COMMAND)
-    assert gate.command(clock.t - 0.1)[2] is Status.OK  # the loop's `now` is what counts
+    assert gate.command(clock.t + 1.0)[2] is Status.STALE_COMMAND
+
+
+def test_an_older_clock_cannot_keep_a_command_alive(gate: TeleopGate, clock: Clock):
+    gate.connect("a")
+    drive(gate, "a")
+    clock.t += 0.3
+    assert gate.command(0.0) == (0.0, 0.0, Status.STALE_COMMAND)  # e.g. a clock from 0
+    assert gate.command(clock.t - 0.2)[2] is Status.STALE_COMMAND
     gate.handle("a", teleop(10, 0.05))  # a fresh message resumes (still armed)
     assert gate.command()[2] is Status.OK
 
@@ -336,8 +344,8 @@ def test_thread_safety_under_concurrent_use(gate: TeleopGate):
     def reader() -> None:
         for _ in range(3000):
             v_t, v_r, status = gate.command()
-            assert status in (Status.OK, Status.IDLE)
-            assert v_t in (0.0, 0.05)
+            if status not in (Status.OK, Status.IDLE) or v_t not in (0.0, 0.05):
+                errors.append(AssertionError((v_t, v_r, status)))
 
     threads = [threading.Thread(target=sender), threading.Thread(target=reader),
                threading.Thread(target=reader)]

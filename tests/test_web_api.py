@@ -100,8 +100,8 @@ def test_loop_actions(make_console):
     assert httpx.post(u + "/api/params", json={"values": {"a_o": 10.0, "d0": 0.25}}
                       ).status_code == 200
     assert httpx.post(u + "/api/reset").status_code == 200
-    wait_for(lambda: len(c.loop.actions_seen) >= 4)
-    assert [a["type"] for a in c.loop.actions_seen[:4]] == ["case", "mode_set", "params",
+    wait_for(lambda: len(c.loop.actions_posted) >= 4)
+    assert [a["type"] for a in c.loop.actions_posted[:4]] == ["case", "mode_set", "params",
                                                             "reset"]
     s = wait_for(lambda: (st := httpx.get(u + "/api/state").json())["case"] == 1 and st)
     assert s["mode_set"] == "full" and s["params"]["a_o"] == 10.0
@@ -119,7 +119,7 @@ def test_bad_requests_are_rejected_and_change_nothing(make_console, path, body):
     r = httpx.post(c.url + path, json=body)
     assert r.status_code == 422, r.text
     time.sleep(0.05)
-    assert c.loop.actions_seen == []
+    assert c.loop.actions_posted == []
 
 
 def test_recording_list_download_and_no_traversal(make_console):

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import httpx
 from mcap.reader import make_reader
+from playwright.sync_api import expect
 
 ROOT = Path(__file__).resolve().parents[1]
 ARTIFACTS = ROOT / "artifacts"
@@ -51,32 +52,51 @@ def joystick_press(page, up: float = 0.8, right: float = 0.0):
     page.mouse.move(cx + right * r, cy - up * r, steps=4)
 
 
+def loop_cmd(c) -> tuple[list[float], str]:
+    """The command of the loop's latest tick, read from its snapshot in-process (an HTTP round
+    trip can take ~0.1 s when the loop thread holds the GIL: too coarse to time a stop)."""
+    snap = c.loop.snapshot()
+    return [float(v) for v in snap.get("cmd", [1.0, 1.0])], str(snap.get("status"))
+
+
 def time_until_stopped(c, timeout: float = 2.0) -> float:
-    """Seconds until /api/state reports a zero command, polled every ~10 ms."""
+    """Seconds until the loop's tick carries a zero command, polled every ~5 ms."""
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout:
-        s = state(c)
-        if s["cmd"] == [0.0, 0.0]:
-            return time.monotonic() - t0
+        cmd, status = loop_cmd(c)
+        if cmd == [0.0, 0.0]:
+            elapsed = time.monotonic() - t0
+            c.age_at_stop = c.gate.state()["age"]  # since the last message the server got
+            assert state(c)["cmd"] == [0.0, 0.0]  # and /api/state says so too
+            return elapsed
         time.sleep(0.005)
-    raise AssertionError(f"still moving {timeout} s later: {s['cmd']} {s['status']}")
+    raise AssertionError(f"still moving {timeout} s later: {cmd} {status}")
 
 
 def assert_stationary(c, dt: float = 0.3):
+    """Head pose unchanged (1 mm, 0.01 rad) and joints within encoder noise (a few ticks)."""
     q1 = state(c)["q"]
     time.sleep(dt)
     q2 = state(c)["q"]
-    assert max(abs(a - b) for a, b in zip(q1, q2, strict=True)) < 1e-9, (q1, q2)
+    assert math.dist(q1[:2], q2[:2]) < 1e-3 and abs(q1[2] - q2[2]) < 1e-2, (q1, q2)
+    assert max(abs(a - b) for a, b in zip(q1[3:], q2[3:], strict=True)) < 0.01, (q1, q2)
 
 
 def wait_moving(c, timeout: float = 3.0):
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout:
-        s = state(c)
-        if s["cmd"][0] > 0.0:
-            return s
-        time.sleep(0.02)
-    raise AssertionError(f"not moving: {s['status']} {s['control']}")
+        cmd, status = loop_cmd(c)
+        if cmd[0] > 0.0:
+            return state(c)
+        time.sleep(0.01)
+    raise AssertionError(f"not moving: {status} {c.gate.state()}")
+
+
+def assert_progress(c, q0, at_least: float) -> float:
+    moved = progress(c, q0)
+    s = state(c)
+    assert moved > at_least, (moved, s["status"], s["status_message"], s["cmd"], s["lifted"])
+    return moved
 
 
 # -- tests ----------------------------------------------------------------------------------
@@ -145,7 +165,11 @@ def test_paused_page_stops(make_console, new_page):
     cdp.send("Debugger.pause")
     try:
         elapsed = time_until_stopped(c)
-        assert elapsed < STOP_WITHIN, elapsed
+        since_last = c.age_at_stop  # since the last heartbeat the server got from the page
+        # The server stops 0.25 s after the last heartbeat (+ one tick); the page's last one
+        # went out up to one heartbeat period (50 ms) before the pause took effect.
+        assert since_last < STOP_WITHIN, since_last
+        assert elapsed < STOP_WITHIN + 0.05, elapsed
         s = state(c)
         assert s["status"] == "stale_command"
         assert s["control"]["clients"] == 1 and s["control"]["owner"]  # socket still open
@@ -165,7 +189,7 @@ def test_keyboard_drives_and_escape_estops(make_console, new_page):
     time.sleep(0.5)
     page.keyboard.up("w")
     assert time_until_stopped(c) < STOP_WITHIN
-    assert progress(c, q0) > 0.02
+    assert_progress(c, q0, 0.02)
     page.keyboard.press("Escape")
     page.wait_for_function("() => snakeConsole.lastState && snakeConsole.lastState.estop")
     assert c.gate.estopped
@@ -178,7 +202,7 @@ def test_estop_latches_until_cleared(make_console, new_page):
     assert c.gate.estopped
     page.wait_for_function("() => snakeConsole.lastState && snakeConsole.lastState.status"
                            " === 'e_stop'")
-    assert page.locator("#estop.latched").count() == 1
+    expect(page.locator("#estop")).to_have_class("latched")
     joystick_press(page)  # pushing the stick does nothing while latched
     time.sleep(0.6)
     s = state(c)
@@ -201,8 +225,8 @@ def test_second_page_cannot_drive_until_it_takes_over(make_console, new_page):
     c = make_console()
     a = open_console(new_page(), c, owner=True)
     b = open_console(new_page(), c, owner=False)
-    assert b.locator("#take").is_visible()
-    assert not a.locator("#take").is_visible()
+    expect(b.locator("#take")).to_be_visible()
+    expect(a.locator("#take")).to_be_hidden()
     b.wait_for_function("() => /another/.test(document.getElementById('control').textContent)")
     joystick_press(b)
     time.sleep(0.6)
@@ -211,12 +235,12 @@ def test_second_page_cannot_drive_until_it_takes_over(make_console, new_page):
     b.locator("#take").click()
     b.wait_for_function("() => snakeConsole.owner === true")
     a.wait_for_function("() => snakeConsole.owner === false")
-    assert a.locator("#take").is_visible()
+    expect(a.locator("#take")).to_be_visible()
     q0 = state(c)["q"]
     joystick_press(b)
     wait_moving(c)
     time.sleep(0.5)
-    assert progress(c, q0) > 0.02
+    assert_progress(c, q0, 0.02)
     joystick_press(a)  # the old owner cannot interfere
     b.mouse.up()
     assert time_until_stopped(c) < STOP_WITHIN
@@ -296,11 +320,12 @@ def test_panel_controls_reach_the_loop(make_console, new_page):
     page.locator("#reset").click()
     deadline = time.monotonic() + 3
     while time.monotonic() < deadline:
-        kinds = [a["type"] for a in c.loop.actions_seen]
-        if kinds == ["case", "mode_set", "params", "reset"]:
+        kinds = [a["type"] for a in c.loop.actions_posted]
+        if len(kinds) >= 4:
             break
         time.sleep(0.05)
-    assert kinds == ["case", "mode_set", "params", "reset"]
+    # case and mode_set go out as two concurrent requests: either may arrive first
+    assert sorted(kinds[:3]) == ["case", "mode_set", "params"] and kinds[3:] == ["reset"], kinds
     s = state(c)
     assert s["case"] == 1 and s["mode_set"] == "full" and s["params"]["a_o"] == 12.5
     page.wait_for_function("() => document.getElementById('st-mode').textContent"
@@ -314,7 +339,7 @@ def test_tablet_layout_and_touch_drive(make_console, new_page):
     view = page.locator("#view").bounding_box()
     panel = page.locator("#panel").bounding_box()
     assert panel["y"] >= view["y"] + view["height"] - 1  # stacked: the panel under the view
-    assert page.locator("#estop").is_visible()
+    expect(page.locator("#estop")).to_be_visible()
     page.locator("#joystick").scroll_into_view_if_needed()
     box = page.locator("#joystick").bounding_box()
     cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
@@ -330,6 +355,6 @@ def test_tablet_layout_and_touch_drive(make_console, new_page):
         touch("touchMove", cy - k * box["height"] * 0.08)
     wait_moving(c)
     time.sleep(0.5)
-    assert progress(c, q0) > 0.02
+    assert_progress(c, q0, 0.02)
     touch("touchEnd", cy)
     assert time_until_stopped(c) < STOP_WITHIN

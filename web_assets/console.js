@@ -184,10 +184,19 @@
   $("take").addEventListener("click", () => sendControl({type: "take_control"}));
   $("release").addEventListener("click", () => sendControl({type: "release_control"}));
   $("reset").addEventListener("click", () => api("POST", "/api/reset").catch(showErr));
+  // a control the operator just changed is not overwritten by the state stream until the
+  // loop had time to apply the change
+  const pending = {case: 0, modeset: 0};
+  const HOLD_MS = 1500;
   document.querySelectorAll("input[name=case]").forEach((el) => el.addEventListener("change",
-    () => api("POST", "/api/case", {case: Number(el.value)}).catch(showErr)));
-  $("modeset").addEventListener("change", (e) =>
-    api("POST", "/api/mode_set", {value: e.target.value}).catch(showErr));
+    () => {
+      pending.case = performance.now() + HOLD_MS;
+      api("POST", "/api/case", {case: Number(el.value)}).catch(showErr);
+    }));
+  $("modeset").addEventListener("change", (e) => {
+    pending.modeset = performance.now() + HOLD_MS;
+    api("POST", "/api/mode_set", {value: e.target.value}).catch(showErr);
+  });
   function showErr(e) { banner(e.message, 4000); }
 
   const PARAMS = [["dT", "ΔT (s)"], ["alpha", "α"], ["a_s", "a_s"], ["a_l", "a_l"],
@@ -300,9 +309,16 @@
     (typeof v === "number" ? (Math.abs(v) >= 1e4 || (Math.abs(v) < 1e-3 && v !== 0) ?
       v.toExponential(2) : v.toFixed(d)) : String(v));
   let lastRender = 0;
-  function render() {
+  let renderTimer = null;
+  function render() {  // at most ~16 repaints a second; the latest state always gets drawn
     const now = performance.now();
-    if (now - lastRender < 60) return;  // at most ~16 repaints a second
+    if (now - lastRender < 60) {
+      if (renderTimer === null) {
+        renderTimer = setTimeout(() => { renderTimer = null; render(); },
+          60 - (now - lastRender));
+      }
+      return;
+    }
     lastRender = now;
     const conn = $("conn");
     const alive = S.stateOpen && S.lastStateAt && now - S.lastStateAt < 1000;
@@ -343,10 +359,13 @@
     $("st-obs").textContent = `${m.n_obstacles} points, scan ${m.n_scan}, map v${m.map_version ?? "—"}`;
     $("st-slam").textContent = m.slam ? JSON.stringify(m.slam).slice(0, 80) : "—";
     $("field-name").textContent = m.field && m.field.name ? "field " + m.field.name : "";
-    document.querySelectorAll("input[name=case]").forEach((el) => {
-      el.checked = Number(el.value) === m.case;
-    });
-    if (document.activeElement !== $("modeset") && m.mode_set) $("modeset").value = m.mode_set;
+    if (!(now < pending.case)) {
+      document.querySelectorAll("input[name=case]").forEach((el) => {
+        el.checked = Number(el.value) === m.case;
+      });
+    }
+    if (!(now < pending.modeset) && document.activeElement !== $("modeset") && m.mode_set)
+      $("modeset").value = m.mode_set;
     if (!paramsFilled && m.params) {
       for (const [k] of PARAMS) if (k in m.params) $("param-" + k).value = m.params[k];
       paramsFilled = true;

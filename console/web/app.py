@@ -95,7 +95,8 @@ def jsonable(x: Any) -> Any:
 
 _STATE_KEYS = ("t", "tick", "q", "q_true", "psi", "psi_ref", "mode", "lifted", "u", "cmd", "V",
                "V_s", "V_l", "V_o", "d", "min_d", "status", "status_message", "case",
-               "mode_set", "params", "loop", "health", "recording", "slam")
+               "mode_set", "params", "loop", "health", "recording", "slam", "events", "pose_status",
+               "limited_joints", "clearance_true", "collisions")
 
 
 def status_payload(snap: dict[str, Any], gate: TeleopGate) -> dict[str, Any]:
@@ -244,7 +245,7 @@ def create_app(loop: Any, gate: TeleopGate, settings: ConsoleSettings | None = N
     def post(c: Console, action: dict[str, Any]) -> dict[str, Any]:
         try:
             c.loop.post(action)
-        except ConfigError as exc:
+        except ValueError as exc:  # ConfigError included: bad values, or not possible here
             raise HTTPException(status_code=422, detail=str(exc)) from None
         return {"ok": True, "action": action}
 

@@ -56,6 +56,16 @@ def _yaw_wxyz(theta: float) -> tuple[float, float, float, float]:
 _WHEEL_WXYZ = (math.cos(-math.pi / 4), math.sin(-math.pi / 4), 0.0, 0.0)  # cylinder z -> link y
 
 
+def _array(x: Any) -> np.ndarray:
+    """``x`` as a float array (lists, tuples or arrays; None is empty); never raises on shape."""
+    if x is None:
+        return np.zeros(0)
+    try:
+        return np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        return np.zeros(0)
+
+
 def moving_position(center: list[float], motion: dict[str, Any] | None, t: float) -> np.ndarray:
     """Position (2,) at time ``t`` (s) of an obstacle with DESIGN §7 ``motion``."""
     c = np.asarray(center, dtype=float)
@@ -164,13 +174,13 @@ class SnakeScene:
             self._update_trails(snap)
 
     def _update_robot(self, snap: dict[str, Any]) -> None:
-        q = np.asarray(snap.get("q") or [], dtype=float)
+        q = _array(snap.get("q"))
         r = self.robot
         if q.shape != (r.n + 2,) or not np.all(np.isfinite(q)):
             return
         theta = link_angles(q)
         p = link_centers(q, r.l, theta)
-        lifted = frozenset(int(i) for i in (snap.get("lifted") or []))
+        lifted = frozenset(int(i) for i in _array(snap.get("lifted")).reshape(-1))
         lift_z = max(r.l * math.sin(r.lift_angle), 0.01)
         for i, box in enumerate(self.links, start=1):
             z = WHEEL_RADIUS + (lift_z if i in lifted else 0.0)
@@ -180,8 +190,8 @@ class SnakeScene:
             for i, box in enumerate(self.links, start=1):
                 box.color = LIFTED_COLOR if i in lifted else (HEAD_COLOR if i == 1 else LINK_COLOR)
             self._lifted = lifted
-        cmd = snap.get("cmd") or [0.0, 0.0]
-        v_t = float(cmd[0]) if cmd and cmd[0] is not None else 0.0
+        cmd = _array(snap.get("cmd"))
+        v_t = float(cmd[0]) if cmd.size >= 1 and np.isfinite(cmd[0]) else 0.0
         if v_t > 1e-6:
             e1 = np.array([math.cos(theta[0]), math.sin(theta[0])])
             start = np.array([p[0, 0], p[0, 1], WHEEL_RADIUS + LINK_HEIGHT])
@@ -350,8 +360,8 @@ class SnakeScene:
 
     def _update_trails(self, snap: dict[str, Any]) -> None:
         for key, qkey in (("estimate", "q"), ("true", "q_true")):
-            q = snap.get(qkey)
-            if not q or len(q) < 2 or not all(math.isfinite(float(v)) for v in q[:2]):
+            q = _array(snap.get(qkey))
+            if q.size < 2 or not np.all(np.isfinite(q[:2])):
                 continue
             tr = self._trail[key]
             xy = (float(q[0]), float(q[1]))
