@@ -63,17 +63,16 @@ def evaluate(q: np.ndarray, grounded: np.ndarray, obstacles: ObstacleIndex,
     d_query : radius (m) of the nearest-point search; default d_0 (beyond it f = 0 anyway)
     head_distance : also find d_1 (for display; V_o does not use it), else d_1 = inf
     """
-    if geom is None or (gradient and geom.dA is None):
+    if geom is None or (gradient and geom.dc is None):
         geom = geometry(q, l, gradients=gradient)
     A, p = geom.A, geom.p
     g = grounded.astype(float)
 
     # V_s (eq. 10): M = ÃᵀÃ = Σ over grounded rows of a_iᵀ a_i.
     Ag = A * g[..., None]
-    M = np.einsum("...ri,...rj->...ij", Ag, A)
+    M = np.swapaxes(Ag, -1, -2) @ A
     det = np.linalg.det(M)
-    with np.errstate(divide="ignore"):
-        V_s = np.where(det > 0, 1.0 / det, np.inf)
+    V_s = np.divide(1.0, det, out=np.full_like(det, np.inf), where=det > 0)
 
     # V_l (eq. 10)
     phi = geom.q[..., 3:]
@@ -90,20 +89,25 @@ def evaluate(q: np.ndarray, grounded: np.ndarray, obstacles: ObstacleIndex,
     V = params.a_s * V_s + params.a_l * V_l + params.a_o * V_o
     terms = CostTerms(V=V, V_s=V_s, V_l=V_l, V_o=V_o, det=det, d=d)
     if gradient:
-        terms.eta = (params.a_s * _grad_Vs(geom.dA, Ag, M, det, V_s)
+        terms.eta = (params.a_s * _grad_Vs(geom, Ag, M, det, V_s)
                      + params.a_l * 4.0 * phi**3
                      + params.a_o * _grad_Vo(geom, d_body, o_body, params.d0, l))
     return terms
 
 
-def _grad_Vs(dA, Ag, M, det, V_s):
-    """∂V_s/∂φ_k = −V_s tr(M⁻¹ ∂M/∂φ_k) = −2 V_s Σ_i g_i (a_i M⁻¹) · ∂a_i/∂φ_k."""
+def _grad_Vs(geom, Ag, M, det, V_s):
+    """∂V_s/∂φ_k = −V_s tr(M⁻¹ ∂M/∂φ_k) = −2 V_s Σ_i g_i (a_i M⁻¹) · ∂a_i/∂φ_k.
+
+    With Z_i = g_i a_i M⁻¹ and ∂a_i/∂φ_k = [−cos θ_i, −sin θ_i, ∂c_i/∂φ_k] for k ≤ i−1, the
+    first two entries sum over the links behind joint k (a reverse cumulative sum) and the
+    third is one product with ∂c/∂φ.
+    """
     regular = det > 0
     Minv = np.linalg.inv(np.where(regular[..., None, None], M, np.eye(3)))
-    Z = np.einsum("...ri,...ij->...rj", Ag, Minv)  # g_i a_i M⁻¹, (..., n−1, 3)
-    tr = np.einsum("...rj,...rjk->...k", Z, dA)
-    with np.errstate(invalid="ignore", over="ignore"):
-        grad = -2.0 * V_s[..., None] * tr
+    Z = Ag @ Minv  # (..., n−1, 3)
+    h = -Z[..., 0] * geom.cos[..., 1:] - Z[..., 1] * geom.sin[..., 1:]
+    tr = np.cumsum(h[..., ::-1], axis=-1)[..., ::-1] + (Z[..., None, :, 2] @ geom.dc)[..., 0, :]
+    grad = (-2.0 * np.where(regular, V_s, 0.0))[..., None] * tr  # singular: no gradient
     return np.where(np.isfinite(grad), grad, 0.0)
 
 
@@ -112,9 +116,10 @@ def _grad_Vo(geom, d_body, o_body, d0, l):
     ∂p_i/∂φ_k = 2l Σ_{m=k+1}^{i} e⊥_m − l e⊥_i (e⊥ = (−sin θ, cos θ)), summed in O(n).
 
     Only links 2..n enter (f(d_1) is not in V_o), so the sums run over those rows."""
-    with np.errstate(invalid="ignore", divide="ignore"):
-        G = (2.0 * (d_body - d0) / d_body)[..., None] * (geom.p[..., 1:, :] - o_body)
-    G = np.where((d_body < d0)[..., None] & np.isfinite(G), G, 0.0)  # (..., n−1, 2)
+    active = (d_body < d0) & (d_body > 0)  # f' = 0 beyond d_0; no direction at d = 0
+    d = np.where(active, d_body, 1.0)
+    G = np.where(active[..., None], (2.0 * (d - d0) / d)[..., None] * (geom.p[..., 1:, :] - o_body),
+                 0.0)  # f'(d_i) (p_i − o_i)/d_i, (..., n−1, 2)
     e_perp = geom.normals[..., 1:, :]
     R = np.cumsum(G[..., ::-1, :], axis=-2)[..., ::-1, :]  # R_m = Σ_{i ≥ m} G_i
     h = 2.0 * l * np.sum(e_perp * R, axis=-1) - l * np.sum(G * e_perp, axis=-1)  # (..., n−1)

@@ -22,13 +22,12 @@ def joint_velocity(A: np.ndarray, B: np.ndarray, grounded: np.ndarray, w_dot_d: 
                    eta: np.ndarray, alpha: float) -> np.ndarray:
     """u (..., n−1) (rad/s) of eq. (3) for rows A (..., n−1, 3), B (..., n−1, n−1) of all
     wheeled links, masked by ``grounded`` (..., n−1); ẇ_d (..., 3), η (..., n−1)."""
-    g = grounded.astype(float)
-    Bm = B * g[..., None]
-    Am = A * g[..., None]
-    G = Bm @ np.swapaxes(Bm, -1, -2) + np.eye(B.shape[-1]) * (1.0 - g)[..., None, :]
-    rhs = np.einsum("...ij,...j->...i", Am, w_dot_d) - alpha * np.einsum("...ij,...j->...i", Bm, eta)
-    y = np.linalg.solve(G, rhs[..., None])[..., 0]
-    return alpha * eta + np.einsum("...ji,...j->...i", Bm, y)
+    g = grounded.astype(float)[..., None]
+    Bm = B * g
+    G = Bm @ np.swapaxes(Bm, -1, -2) + np.eye(B.shape[-1]) * (1.0 - g)
+    rhs = g * (A @ w_dot_d[..., None]) - alpha * (Bm @ eta[..., None])
+    y = np.linalg.solve(G, rhs)
+    return alpha * eta + (np.swapaxes(Bm, -1, -2) @ y)[..., 0]
 
 
 def joint_velocity_pinv(A_tilde: np.ndarray, B_tilde: np.ndarray, w_dot_d: np.ndarray,

@@ -43,16 +43,18 @@ def constraint_rows(theta: np.ndarray, l: float, gradients: bool = False,
     ----------
     theta : (..., n) absolute link angles (rad)
     l : half link length (m)
-    gradients : also return dA = ∂a_i/∂φ_k (w held fixed), see below
+    gradients : also return dc = ∂c_i/∂φ_k (w held fixed), see below
     cos_sin : (cos θ, sin θ) when the caller has them
 
     Returns
     -------
     A : (..., n−1, 3), row i−2 is a_i
     B : (..., n−1, n−1), row i−2 is b_i, column k−1 is joint k
-    dA : (..., n−1, 3, n−1), only with ``gradients``. ∂θ_i/∂φ_k = 1 for i ≥ k+1, so for
-        k ≤ i−1: ∂a_i/∂φ_k = [−cos θ_i, −sin θ_i, −Σ_{j≤k} W_j sin(θ_i − θ_j)], W_1 = l,
-        W_j = 2l; zero for k ≥ i.
+    dc : (..., n−1, n−1), only with ``gradients``: ∂c_i/∂φ_k of the third entry c_i of a_i.
+        ∂θ_i/∂φ_k = 1 for i ≥ k+1, so for k ≤ i−1:
+        ∂a_i/∂φ_k = [−cos θ_i, −sin θ_i, −Σ_{j≤k} W_j sin(θ_i − θ_j)], W_1 = l, W_j = 2l,
+        and zero for k ≥ i. The first two entries need no array of their own (see
+        :func:`constraint_row_gradients` for the whole tensor).
     """
     n = theta.shape[-1]
     D = theta[..., 1:, None] - theta[..., None, :]  # D[I−1, J] = θ_I − θ_J, rows I = 1..n−1
@@ -71,12 +73,7 @@ def constraint_rows(theta: np.ndarray, l: float, gradients: bool = False,
     if not gradients:
         return A, B
     T = np.cumsum(np.sin(D) * _link_weights(n, l), axis=-1)[..., : n - 1]
-    mask = strict[:, : n - 1]
-    dA = np.empty(theta.shape[:-1] + (n - 1, 3, n - 1))
-    dA[..., 0, :] = np.where(mask, -cos_i[..., None], 0.0)
-    dA[..., 1, :] = np.where(mask, -sin_i[..., None], 0.0)
-    dA[..., 2, :] = np.where(mask, -T, 0.0)
-    return A, B, dA
+    return A, B, np.where(strict[:, : n - 1], -T, 0.0)
 
 
 _STRICT: dict[int, np.ndarray] = {}
@@ -84,7 +81,14 @@ _STRICT: dict[int, np.ndarray] = {}
 
 def constraint_row_gradients(theta: np.ndarray, l: float) -> np.ndarray:
     """∂a_i/∂φ_k for every wheeled link, shape (..., n−1, 3, n−1); see :func:`constraint_rows`."""
-    return constraint_rows(theta, l, gradients=True)[2]
+    n = theta.shape[-1]
+    dc = constraint_rows(theta, l, gradients=True)[2]
+    mask = np.tril(np.ones((n - 1, n - 1), dtype=bool))  # k ≤ i−1 (row i−2, column k−1)
+    dA = np.empty(theta.shape[:-1] + (n - 1, 3, n - 1))
+    dA[..., 0, :] = np.where(mask, -np.cos(theta[..., 1:, None]), 0.0)
+    dA[..., 1, :] = np.where(mask, -np.sin(theta[..., 1:, None]), 0.0)
+    dA[..., 2, :] = dc
+    return dA
 
 
 @dataclass
@@ -92,7 +96,7 @@ class Geometry:
     """What the cost, the joint law and the stability tests need of a batch of q, computed once.
 
     Shapes: q (..., n+2); theta, cos, sin (..., n); p, normals (..., n, 2) (m); A (..., n−1, 3);
-    B (..., n−1, n−1); dA (..., n−1, 3, n−1) or None.
+    B (..., n−1, n−1); dc (..., n−1, n−1) = ∂c_i/∂φ_k (see :func:`constraint_rows`) or None.
     """
 
     q: np.ndarray
@@ -103,7 +107,7 @@ class Geometry:
     normals: np.ndarray
     A: np.ndarray
     B: np.ndarray
-    dA: np.ndarray | None
+    dc: np.ndarray | None
 
 
 def geometry(q: np.ndarray, l: float, gradients: bool = False) -> Geometry:

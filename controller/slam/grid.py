@@ -141,14 +141,16 @@ class GridLevel:
         e, d, steps = e[keep], d[keep], steps[keep]
         if len(e) == 0:
             return 0
-        # All free samples of all beams at once: beam b contributes k = 0 .. steps_b − 1.
+        # All free samples of all beams at once: beam b contributes k = 0 .. steps_b − 1 at
+        # start + k · (end − start) / steps_b, rounded (a DDA line, the cells Bresenham visits
+        # up to ties). Start and end are inside the grid, so every sample is ≥ 0 and the
+        # truncating cast after + 0.5 rounds.
         total = int(steps.sum())
-        beam = np.repeat(np.arange(len(steps)), steps)
         first = np.cumsum(steps) - steps
-        k = np.arange(total) - np.repeat(first, steps)
-        frac = k / steps[beam]
-        fx = np.floor(s[0] + frac * d[beam, 0] + 0.5).astype(np.int64)
-        fy = np.floor(s[1] + frac * d[beam, 1] + 0.5).astype(np.int64)
+        k = np.arange(total, dtype=np.float64) - np.repeat(first, steps)
+        inv = 1.0 / steps
+        fx = (k * np.repeat(d[:, 0] * inv, steps) + (s[0] + 0.5)).astype(np.int64)
+        fy = (k * np.repeat(d[:, 1] * inv, steps) + (s[1] + 0.5)).astype(np.int64)
         free_flat = fy * n + fx
         hit_flat = e[:, 1] * n + e[:, 0]
 
@@ -164,8 +166,8 @@ class GridLevel:
         lh = lo[hit_flat]
         lo[hit_flat] = np.where(lh < self.rules.l_max, lh + self.rules.l_occ, lh)
         pr = self.prob.reshape(-1)
-        pr[free_flat] = probability(lo[free_flat])
-        pr[hit_flat] = probability(lo[hit_flat])
+        pr[free_flat] = probability(lo.take(free_flat))
+        pr[hit_flat] = probability(lo.take(hit_flat))
         self.n_updates += 1
         return int(len(e))
 
