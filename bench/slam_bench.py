@@ -8,9 +8,12 @@ update threshold: a full coarse-to-fine match (``controller.slam.matcher.match``
 update by ray casting into all three levels (``MultiResolutionMap.update_by_scan``).
 
 The baseline does the same work with a plain per-beam Python loop (bilinear lookup and
-Gauss–Newton sums beam by beam, Bresenham per beam and cell), same steps and levels.
+Gauss–Newton sums beam by beam, Bresenham per beam and cell) with hector's fixed step counts
+(1 + 3 per coarse level, 1 + 5 on the finest). ``slam_scan_search_restart_ms`` is the robust
+variant used on the real logs (heading search ±0.45 rad and a second start from the last pose).
 
-``python -m bench.slam_bench`` prints the figures.
+Times are wall clock (``slam_scan_cpu_ms``: the same calls in process CPU time, which is what
+to read on a machine shared with other jobs). ``python -m bench.slam_bench`` prints the figures.
 """
 
 from __future__ import annotations
@@ -162,14 +165,26 @@ def bench_slam(quick: bool = False) -> dict:
         proc.integrate(p, pts)
     repeat = 10 if quick else len(poses)
     times = []
+    cpu_times = []
     for k in range(repeat):
         i = k % len(poses)
         guess = compose(poses[i], np.array([0.03, -0.02, 0.02]))   # a typical odometry error
         pts, _ = proc.scan_points_base(scans[i])
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = match(proc.map, guess, pts, cfg.coarse_steps, cfg.fine_steps)
         proc.integrate(res.pose_world, pts)
         times.append(time.perf_counter() - t0)
+        cpu_times.append(time.process_time() - c0)
+    search_times = []
+    for k in range(repeat):      # the robust variant the CLI uses on the real logs
+        i = k % len(poses)
+        guess = compose(poses[i], np.array([0.03, -0.02, 0.02]))
+        pts, _ = proc.scan_points_base(scans[i])
+        t0 = time.perf_counter()
+        res = match(proc.map, guess, pts, cfg.coarse_steps, cfg.fine_steps,
+                    search_half_width=0.45, extra_starts=[poses[max(i - 1, 0)]])
+        proc.integrate(res.pose_world, pts)
+        search_times.append(time.perf_counter() - t0)
     base_times = []
     for k in range(2 if quick else 5):
         i = (7 * k) % len(poses)
@@ -180,7 +195,9 @@ def bench_slam(quick: bool = False) -> dict:
         _reference_update(proc, pose, pts)
         base_times.append(time.perf_counter() - t0)
     return {"slam_scan_ms": round(_median_ms(times), 3),
-            "slam_scan_baseline_ms": round(_median_ms(base_times), 1)}
+            "slam_scan_cpu_ms": round(_median_ms(cpu_times), 3),
+            "slam_scan_baseline_ms": round(_median_ms(base_times), 1),
+            "slam_scan_search_restart_ms": round(_median_ms(search_times), 3)}
 
 
 if __name__ == "__main__":

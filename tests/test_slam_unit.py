@@ -247,3 +247,39 @@ def test_relation_error_zero_for_exact_and_known_for_shifted():
     assert e.n == 3
     with pytest.raises(ValueError):
         relation_error(t + 10.0, poses, rels)
+
+
+# -- robustness additions (heading search, extra starts, motion prior) ---------------------------
+def test_heading_search_recovers_a_turn_plain_gauss_newton_misses():
+    p = built_map()
+    truth = np.array([0.2, 0.1, 0.1])
+    pts, _ = p.scan_points_base(room_scan(truth))
+    guess = truth + np.array([0.0, 0.0, 0.8])          # 46° off: outside the GN basin
+    plain = match(p.map, guess, pts)
+    searched = match(p.map, guess, pts, search_half_width=0.9)
+    assert abs(plain.pose_world[2] - truth[2]) > np.deg2rad(2.0)
+    assert abs(searched.pose_world[2] - truth[2]) < np.deg2rad(0.5)
+    assert np.hypot(*(searched.pose_world[:2] - truth[:2])) < 0.01
+
+
+def test_extra_start_wins_over_a_glitched_guess():
+    p = built_map()
+    truth = np.array([0.2, 0.1, 0.1])
+    pts, _ = p.scan_points_base(room_scan(truth))
+    glitch = truth + np.array([0.6, -0.4, 0.0])         # an odometry jump
+    res = match(p.map, glitch, pts, extra_starts=[truth + np.array([0.03, 0.02, 0.01])])
+    assert np.hypot(*(res.pose_world[:2] - truth[:2])) < 0.01
+
+
+def test_motion_prior_holds_the_pose_where_the_scan_says_nothing():
+    # only the two long walls of a corridor (no end): the axis is unobservable
+    p = SlamProcessor(SlamConfig(resolution=0.05, size=256, prior_sigma_xy=0.05,
+                                 prior_sigma_theta=0.05))
+    angles = np.linspace(-2.0, 2.0, 301)
+    with np.errstate(divide="ignore"):
+        r = np.abs(0.525 / np.sin(angles))    # walls on cell nodes (see room_scan)
+    scan = LaserScan(np.where(r < 5.0, r, np.inf), angles, 30.0, 0.0)
+    p.update(scan)
+    res = p.update(scan, delta_base=np.array([0.3, 0.0, 0.0]))
+    assert res.pose_world[0] == pytest.approx(0.3, abs=0.02)
+    assert abs(res.pose_world[1]) < 0.01
