@@ -6,10 +6,15 @@ teleop gate, so a slow browser or a big JSON reply never delays a tick (DESIGN Â
 from __future__ import annotations
 
 import asyncio
+import sys
 import threading
 from typing import Any
 
 from .loop import ControlLoop
+
+
+SWITCH_INTERVAL = 5e-4
+"""Interpreter thread switch interval (s) while the live loop runs."""
 
 
 class LoopThread:
@@ -21,6 +26,9 @@ class LoopThread:
         self._thread = threading.Thread(target=self._main, name="control-loop", daemon=True)
 
     def _main(self) -> None:
+        # Other threads (web server, viser) hand the GIL over at this interval: the default
+        # 5 ms would show up directly in the loop's period error.
+        sys.setswitchinterval(SWITCH_INTERVAL)
         try:
             asyncio.run(self.loop.run(duration=self.duration))
         except BaseException as exc:  # reported to the console; the robot was stopped by run()

@@ -145,9 +145,7 @@ class ControlLoop:
                         await asyncio.sleep(0)
                     continue
                 next_deadline += self.dt
-                delay = next_deadline - time.monotonic()
-                if delay > 0:
-                    await asyncio.sleep(delay)
+                await _wait_until(next_deadline)
                 self.stats.add(time.monotonic(), self.dt)
                 self.tick()
                 if time.monotonic() > next_deadline + self.dt:  # fell a whole period behind
@@ -393,6 +391,20 @@ class ControlLoop:
     def meta_snapshot(self) -> dict:
         return {"field": self.meta.get("field"), "map": self.perception.map_snapshot(),
                 "slam": self.perception.slam_status()}
+
+
+SPIN = 0.0015
+"""The last part (s) of a wait is spent polling the clock: an event-loop timer alone wakes up to
+a millisecond or more late, which is most of a 2 ms period-error budget."""
+
+
+async def _wait_until(deadline: float) -> None:
+    """Sleep until ``deadline`` (time.monotonic s): asyncio for the bulk, then short sleeps."""
+    delay = deadline - time.monotonic() - SPIN
+    if delay > 0:
+        await asyncio.sleep(delay)
+    while (left := deadline - time.monotonic()) > 0:
+        time.sleep(min(left, 2e-4))  # releases the GIL: the web threads still run
 
 
 def _version() -> str:
