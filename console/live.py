@@ -12,7 +12,6 @@ from typing import Any
 
 from .loop import ControlLoop
 
-
 SWITCH_INTERVAL = 5e-4
 """Interpreter thread switch interval (s) while the live loop runs."""
 
