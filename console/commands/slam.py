@@ -155,8 +155,7 @@ def main(args: argparse.Namespace) -> int:
         f"{proc.n_map_updates} map updates; beams used {st.used}/{st.total}, dropped: "
         f"nan {st.nan}, inf {st.inf}, zero {st.zero}, short {st.too_short}, long {st.too_long}")
     if args.out:
-        np.savetxt(args.out, np.column_stack((times, poses)), fmt="%.6f",
-                   header="t x y theta (s, m, m, rad; map frame)")
+        np.savetxt(args.out, np.column_stack((times, poses)), fmt="%.6f")
         log(f"slam: trajectory -> {args.out}")
     if args.map_png:
         save_map_png(proc, args.map_png, poses)
