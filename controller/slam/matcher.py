@@ -20,8 +20,14 @@ occupancy (``interp.interpolate``). One Gauss–Newton step is (eq. 12–13)
 
 All beams are evaluated at once with numpy. The solve runs in each level's cell coordinates,
 from the coarsest level to the finest, each level starting from the previous level's result
-(hector ``MapRepMultiMap::matchData``: 1 + 3 steps on coarse levels, 1 + 5 on the finest), and the
+(hector ``MapRepMultiMap::matchData``, which runs a fixed 1 + 3 steps on coarse levels and 1 + 5
+on the finest; here up to ``coarse_steps`` / ``fine_steps`` with a convergence test), and the
 rotation step is clamped to ±0.2 rad as in hector's ``ScanMatcher``.
+
+Additions to hector, each optional except the first (docs/slam.md says why): a backtracking
+step control (``match_level``), a motion-prior term, a coarse heading search
+(``search_rotation``) and extra starting poses; competing hypotheses are decided by the final
+cost on the finest level.
 """
 
 from __future__ import annotations

@@ -6,7 +6,8 @@ One job: hector's ``HectorSlamProcessor::update(dataContainer, poseHintWorld)``.
    ``laser_max_dist`` / the sensor's maximum), counting each reason (``BeamStats``);
 2. take the initial guess: ``pose_hint`` if given, else the last pose composed with the motion
    prior ``delta_base`` (odometry delta or commanded velocity × dt) if given, else the last pose;
-3. match the scan to the map coarse to fine (``matcher.match``);
+3. match the scan to the map coarse to fine (``matcher.match``; optionally with the heading
+   search, the motion-prior term and a second start from the last pose, see ``SlamConfig``);
 4. if the matched pose is more than ``update_distance`` m or ``update_angle`` rad from the pose of
    the last map update (or this is the first scan), ray-cast the scan into every level.
 
