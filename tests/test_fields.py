@@ -145,7 +145,8 @@ def test_load_by_path_and_unknown_name(tmp_path):
 
 def test_field_B_side_sensors_miss_the_tip_of_wall_A():
     # The body alongside the tip of wall A (x = 1.52, y = 0.4), heading +y (θ_1 = 3π/2),
-    # 0.08 m east of it: the side beams are horizontal and never cross the horizontal wall.
+    # 0.08 m east of it, link centers 0.05 m off the wall line: the side beams run
+    # parallel to the wall, so they never cross it.
     from controller.kinematics import link_centers
     from controller.sensors import range_points_map
     from hardware.sim.sensors import LinkRangeSim
@@ -153,7 +154,7 @@ def test_field_B_side_sensors_miss_the_tip_of_wall_A():
     robot = RobotParams()
     f = load_field("B")
     snap = f.world.at(0.0)
-    q = np.r_[1.6, 0.8, 1.5 * np.pi, np.tile([0.01, -0.01], 4)]
+    q = np.r_[1.6, 0.85, 1.5 * np.pi, np.tile([0.01, -0.01], 4)]
     wall = snap.labels.index("wall A")
     true = link_clearance(q, snap, robot)[0]
     near = int(np.argmin(np.abs(link_centers(q, robot.l)[:, 1] - 0.4)))
