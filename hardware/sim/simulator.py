@@ -8,9 +8,10 @@ in the least-squares sense. With a consistent u (e.g. eq. 3) the residual is zer
 the wheels slip sideways and the residual n_i·ṗ_i (m/s) is reported in
 :attr:`GroundTruth.slip` and :meth:`health` — never hidden. With fewer than three grounded
 links (or a straight body) ẇ is the minimum-norm solution. Integration is the explicit
-midpoint rule (RK2) on internal substeps (``substep``, default 5 ms: two per 100 Hz control
-tick, and cheaper than 1 ms Euler at better accuracy) independent of the control rate;
-substeps also end at every sensor instant. The joint velocities are piecewise constant
+midpoint rule (RK2) on internal substeps (``substep``, default 10 ms) independent of the
+control rate; substeps also end at every read/write and every sensor instant, so a 100 Hz
+loop gets about two per tick. Over 20 s of driving, 10 ms RK2 differs from 1 ms RK2 by
+about 2 µm, while each step costs ~40 µs (two evaluations of eq. 1). The joint velocities are piecewise constant
 between writes, as a servo's goal velocity is.
 
 Pitch joints move toward ``psi_ref`` at ``lift_angle / lift_time`` rad/s (so raising a link
@@ -94,13 +95,13 @@ class SimBackend(Backend):
     substep : integration step (s)
     noise : False turns off sensor and encoder noise (tests)
     encoder_sigma : yaw/pitch encoder noise (rad) before quantisation
-    truth_rate : rate (Hz) of the clearance/collision ground truth (0.4 ms each): at
-        0.05 m/s the body moves 1 mm between samples at the default 50 Hz
+    truth_rate : rate (Hz) of the clearance/collision ground truth (≈0.4 ms each): at
+        0.05 m/s the body moves 2 mm between samples at the default 25 Hz
     """
 
     def __init__(self, field: Field | str = "A", robot: RobotParams | None = None,
-                 seed: int = 0, clock: Clock | None = None, substep: float = 5e-3,
-                 noise: bool = True, encoder_sigma: float = 5e-4, truth_rate: float = 50.0):
+                 seed: int = 0, clock: Clock | None = None, substep: float = 1e-2,
+                 noise: bool = True, encoder_sigma: float = 5e-4, truth_rate: float = 25.0):
         super().__init__()
         self.field = field if isinstance(field, Field) else load_field(field)
         self.robot = (robot or RobotParams()).validate()
