@@ -9,9 +9,10 @@ the wheels slip sideways and the residual n_i·ṗ_i (m/s) is reported in
 :attr:`GroundTruth.slip` and :meth:`health` — never hidden. With fewer than three grounded
 links (or a straight body) ẇ is the minimum-norm solution. Integration is the explicit
 midpoint rule (RK2) on internal substeps (``substep``, default 10 ms) independent of the
-control rate; substeps also end at every read/write and every sensor instant, so a 100 Hz
-loop gets about two per tick. Over 20 s of driving, 10 ms RK2 differs from 1 ms RK2 by
-about 2 µm, while each step costs ~40 µs (two evaluations of eq. 1). The joint velocities are piecewise constant
+control rate. Substeps also end at every read/write; a sensor instant inside a substep is
+sampled at the interpolated state (not split), so a 100 Hz loop costs one step per tick.
+Over 20 s of driving, 10 ms RK2 differs from 1 ms RK2 by about 2 µm; each step costs two
+evaluations of eq. 1 (~40 µs). The joint velocities are piecewise constant
 between writes, as a servo's goal velocity is.
 
 Pitch joints move toward ``psi_ref`` at ``lift_angle / lift_time`` rad/s (so raising a link
@@ -96,12 +97,12 @@ class SimBackend(Backend):
     noise : False turns off sensor and encoder noise (tests)
     encoder_sigma : yaw/pitch encoder noise (rad) before quantisation
     truth_rate : rate (Hz) of the clearance/collision ground truth (≈0.4 ms each): at
-        0.05 m/s the body moves 2 mm between samples at the default 25 Hz
+        0.05 m/s the body moves 2.5 mm between samples at the default 20 Hz
     """
 
     def __init__(self, field: Field | str = "A", robot: RobotParams | None = None,
                  seed: int = 0, clock: Clock | None = None, substep: float = 1e-2,
-                 noise: bool = True, encoder_sigma: float = 5e-4, truth_rate: float = 25.0):
+                 noise: bool = True, encoder_sigma: float = 5e-4, truth_rate: float = 20.0):
         super().__init__()
         self.field = field if isinstance(field, Field) else load_field(field)
         self.robot = (robot or RobotParams()).validate()
@@ -140,16 +141,24 @@ class SimBackend(Backend):
         self.step_to(self.clock.advance(dt))
 
     def step_to(self, t: float) -> None:
-        """Integrate the true state to time t (s); sensors fire on the way. Earlier t: no-op."""
+        """Integrate the true state to time t (s); sensors fire on the way. Earlier t: no-op.
+
+        Substeps end at t; a sensor instant inside a substep is sampled at the state
+        interpolated linearly over that substep (error O(dt²), like the RK2 step itself).
+        """
         while self._t < t - 1e-12:
-            t_next = min(t, self._next_range, self._next_scan, self._next_truth)
-            self._integrate(t_next)
-            if self._t >= self._next_truth - 1e-12:
-                self._sample_truth()
-            if self._t >= self._next_range - 1e-12:
-                self._sample_ranges()
-            if self._t >= self._next_scan - 1e-12:
-                self._sample_scan()
+            t0, q0 = self._t, self._q.copy()
+            self._substep(min(self.substep, t - self._t))
+            self._fire_sensors(t0, q0)
+
+    def _fire_sensors(self, t0: float, q0: np.ndarray) -> None:
+        t1, q1 = self._t, self._q
+        span = t1 - t0
+        for name in ("truth", "range", "scan"):
+            while getattr(self, f"_next_{name}") <= t1 + 1e-12:
+                te = getattr(self, f"_next_{name}")
+                w = min(max((te - t0) / span, 0.0), 1.0) if span > 0 else 1.0
+                getattr(self, f"_sample_{name}")(q0 + w * (q1 - q0), te)
 
     def obstacle_points(self, spacing: float = 0.02, t: float | None = None,
                         min_height: float = 0.0) -> np.ndarray:
@@ -235,23 +244,20 @@ class SimBackend(Backend):
         self._ranges_t = float("nan")
         self._scan = None
         self._next_range = self._next_scan = self._next_truth = self._t
-        self._sample_truth()
-        self._sample_ranges()
-        self._sample_scan()
+        self._fire_sensors(self._t, self._q.copy())
 
-    def _sample_ranges(self) -> None:
-        self._ranges = self._links.measure(self._q, self.field.world.at(self._t))
-        self._ranges_t = self._t
+    def _sample_range(self, q: np.ndarray, t: float) -> None:
+        self._ranges = self._links.measure(q, self.field.world.at(t))
+        self._ranges_t = t
         self._next_range += self._links.period
 
-    def _sample_truth(self) -> None:
-        snap = self.field.world.at(self._t)
-        self._clearance, self._collisions = link_clearance(self._q, snap, self.robot)
-        self._truth_t = self._t
+    def _sample_truth(self, q: np.ndarray, t: float) -> None:
+        self._clearance, self._collisions = link_clearance(q, self.field.world.at(t), self.robot)
+        self._truth_t = t
         self._next_truth += 1.0 / self.truth_rate
 
-    def _sample_scan(self) -> None:
-        self._scan = self._laser.measure(self._q, self.field.world.at(self._t), self._t)
+    def _sample_scan(self, q: np.ndarray, t: float) -> None:
+        self._scan = self._laser.measure(q, self.field.world.at(t), t)
         self._next_scan += self._laser.period
 
     def _encoder(self, angles: np.ndarray) -> np.ndarray:
@@ -260,26 +266,22 @@ class SimBackend(Backend):
             a = a + self.rng.normal(0.0, self.encoder_sigma, a.shape)
         return np.round(a / ENCODER_RESOLUTION) * ENCODER_RESOLUTION
 
-    def _integrate(self, t_end: float) -> None:
-        """Substeps from self._t to t_end (a sensor instant or the target): pitch at its rate
-        limit, yaw and head by the explicit midpoint rule (RK2) on q."""
+    def _substep(self, dt: float) -> None:
+        """One substep of dt (s): pitch at its rate limit, then yaw and head by the explicit
+        midpoint rule (RK2) on q with the servo velocities held over the step."""
         r = self.robot
-        rate = r.lift_angle / r.lift_time
         psi_goal = self._psi_ref if self._torque else np.zeros(self.n - 1)
-        while self._t < t_end - 1e-12:
-            dt = min(self.substep, t_end - self._t)
-            if np.any(self._psi != psi_goal):
-                self._psi = self._psi + np.clip(psi_goal - self._psi, -rate * dt, rate * dt)
-                self._grounded = ~lifted_from_pitch(self._psi, r.lift_angle)
-            u = self._joint_velocity(self._q[3:])
-            if np.any(u != 0):
-                k1 = self._q_dot(self._q, u)
-                q_mid = self._q + 0.5 * dt * k1
-                k2 = self._q_dot(q_mid, u)  # the servo velocity holds over a substep
-                self._q = self._q + dt * k2
-                self._q[3:] = np.clip(self._q[3:], -r.yaw_limit, r.yaw_limit)
-            self._t += dt
-        self._t = max(self._t, t_end)
+        if np.any(self._psi != psi_goal):
+            rate = r.lift_angle / r.lift_time
+            self._psi = self._psi + np.clip(psi_goal - self._psi, -rate * dt, rate * dt)
+            self._grounded = ~lifted_from_pitch(self._psi, r.lift_angle)
+        u = self._joint_velocity(self._q[3:])
+        if np.any(u != 0):
+            k1 = self._q_dot(self._q, u)
+            k2 = self._q_dot(self._q + 0.5 * dt * k1, u)
+            self._q = self._q + dt * k2
+            self._q[3:] = np.clip(self._q[3:], -r.yaw_limit, r.yaw_limit)
+        self._t += dt
 
     def _joint_velocity(self, phi: np.ndarray) -> np.ndarray:
         """Yaw velocities the servos deliver (rad/s): the command saturated at the speed limit,
