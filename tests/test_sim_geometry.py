@@ -166,3 +166,12 @@ def test_boundary_points_lie_on_obstacle_boundaries():
     assert gaps.max() <= 0.02 + 1e-9
     tall, _ = snap.boundary_points(0.02, min_height=0.08)
     assert len(tall) < len(pts)  # the 0.05 m circle left out
+
+
+def test_segment_distances_exact():
+    w = geo.World([geo.box([0.0, 0.0], [2.0, 1.0]), geo.circle([5.0, 0.0], 1.0)])
+    a = np.array([[3.0, -1.0], [-3.0, 2.0], [-2.0, 0.0], [0.1, 0.1]])
+    b = np.array([[3.0, 1.0], [3.0, 2.0], [2.0, 0.0], [0.2, 0.2]])  # vertical, above, across, inside
+    d = w.at(0).segment_distances(a, b)
+    np.testing.assert_allclose(d[:, 0], [2.0, 1.5, 0.0, 0.0])
+    np.testing.assert_allclose(d[:, 1], [1.0, math.hypot(2, 2) - 1, 2.0, math.hypot(4.8, 0.2) - 1])

@@ -141,6 +141,22 @@ class Snapshot:
             out[:, self.circ_obs] = np.maximum(dc, 0.0)
         return out
 
+    def segment_distances(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """(K, O) distance (m) from each segment a→b (a, b (K, 2)) to each obstacle; 0 where
+        a segment crosses, touches or lies inside an obstacle."""
+        a = np.asarray(a, dtype=float).reshape(-1, 2)
+        b = np.asarray(b, dtype=float).reshape(-1, 2)
+        out = np.full((len(a), len(self.labels)), np.inf)
+        if len(self.edge_a):
+            d = segment_segment_distance(a[:, None], b[:, None], self.edge_a[None],
+                                         self.edge_b[None])
+            per = np.minimum.reduceat(d, self.edge_start, axis=1)
+            out[:, self.poly_obs] = np.where(self.inside_polygons(a), 0.0, per)
+        if len(self.circ_c):
+            dc = point_segment_distance(self.circ_c[None], a[:, None], b[:, None]) - self.circ_r
+            out[:, self.circ_obs] = np.maximum(dc, 0.0)
+        return out
+
     def inside_polygons(self, points: np.ndarray) -> np.ndarray:
         """(P, O_p) bool: point inside each polygon obstacle (even-odd rule)."""
         px, py = points[:, 0:1], points[:, 1:2]
