@@ -42,7 +42,7 @@ from .loop_stats import PeriodStats
 from .perception import Perception
 from .recording import Recorder
 from .scheduler import AheadScheduler
-from .telemetry import TickRecord, foxglove_links, state_message
+from .telemetry import TickRecord, foxglove_links, foxglove_points, foxglove_scan, state_message
 
 MAP_PERIOD = 5.0
 """Seconds between /snake/map messages (only when the map changed)."""
@@ -281,6 +281,7 @@ class ControlLoop:
             r.log("/snake/scan", rec.t, {"scan_t": s.t - (self.t0 or 0.0), "angle_min": s.angle_min,
                                          "angle_increment": s.angle_increment,
                                          "ranges": np.round(s.ranges, 4)})
+            r.log("/foxglove/scan", rec.t, foxglove_scan(s, rec.q, rec.t, r.epoch_ns))
         if self.tick_count % max(int(self.rate / 10), 1) == 0:
             r.log("/foxglove/links", rec.t, foxglove_links(rec, self.robot, r.epoch_ns))
         if self.tick_count % max(int(self.rate * MAP_PERIOD), 1) == 0:
@@ -288,6 +289,7 @@ class ControlLoop:
         if self.tick_count % max(int(self.rate / 2), 1) == 0 and rec.obstacles is not None:
             r.log("/snake/obstacles", rec.t, {"points": np.round(rec.obstacles.points_map, 4),
                                               "sources": rec.obstacles.sources})
+            r.log("/foxglove/obstacles", rec.t, foxglove_points(rec.obstacles, rec.t, r.epoch_ns))
 
     def _record_map(self, r: Recorder, t: float) -> None:
         """/snake/map: the occupancy grid cropped to its known cells, as a PNG, when it changed."""

@@ -9,8 +9,8 @@ normally has the MCAP summary and footer and opens in any MCAP reader and in Fox
 
 Channels: ``/snake/meta`` (once), ``/snake/state`` (every tick), ``/snake/obstacles``,
 ``/snake/scan``, ``/snake/map``, ``/snake/events``, and for Foxglove ``/foxglove/links``
-(foxglove.SceneUpdate: links as cubes, lifted links magenta), ``/foxglove/obstacles`` and
-``/foxglove/scan`` (foxglove.SceneUpdate points / foxglove.LaserScan). See docs/recording.md.
+(foxglove.SceneUpdate: links as cubes, lifted links magenta), ``/foxglove/obstacles``
+(foxglove.PointCloud) and ``/foxglove/scan`` (foxglove.LaserScan). See docs/recording.md.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from mcap.writer import CompressionType, Writer
 
 SCHEMAS = {
     "/foxglove/links": "foxglove.SceneUpdate",
-    "/foxglove/obstacles": "foxglove.SceneUpdate",
+    "/foxglove/obstacles": "foxglove.PointCloud",
     "/foxglove/scan": "foxglove.LaserScan",
 }
 _CLOSE = object()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import base64
 import math
 from dataclasses import dataclass, field
 
@@ -67,10 +68,43 @@ def state_message(rec: TickRecord, robot: RobotParams, compact: bool = False) ->
     return out
 
 
+def _stamp(t: float, epoch_ns: int) -> dict:
+    ns = epoch_ns + int(round(t * 1e9))
+    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+
+
+def _yaw_pose(x: float, y: float, yaw: float, z: float = 0.0) -> dict:
+    return {"position": {"x": float(x), "y": float(y), "z": z},
+            "orientation": {"x": 0.0, "y": 0.0, "z": math.sin(yaw / 2), "w": math.cos(yaw / 2)}}
+
+
+def foxglove_points(obstacles: ObstacleSet, t: float, epoch_ns: int) -> dict:
+    """foxglove.PointCloud of the obstacle points (x, y, z = 0, source), frame ``map``."""
+    pts = obstacles.points_map
+    data = np.zeros((len(pts), 4), dtype=np.float32)
+    data[:, :2] = pts
+    data[:, 3] = obstacles.sources
+    return {"timestamp": _stamp(t, epoch_ns), "frame_id": "map", "pose": _yaw_pose(0, 0, 0),
+            "point_stride": 16,
+            "fields": [{"name": n, "offset": 4 * k, "type": 7}  # 7 = FLOAT32
+                       for k, n in enumerate(("x", "y", "z", "source"))],
+            "data": base64.b64encode(data.tobytes()).decode()}
+
+
+def foxglove_scan(scan, w: np.ndarray, t: float, epoch_ns: int) -> dict:
+    """foxglove.LaserScan at the estimated laser pose (map frame; the laser faces θ_1 − π)."""
+    ranges = np.where(np.isfinite(scan.ranges), scan.ranges, np.inf)
+    end = scan.angle_min + scan.angle_increment * (len(ranges) - 1)
+    return {"timestamp": _stamp(t, epoch_ns), "frame_id": "map",
+            "pose": _yaw_pose(w[0], w[1], float(w[2] - np.pi), 0.08),
+            "start_angle": scan.angle_min, "end_angle": end,
+            "ranges": [float(r) if math.isfinite(r) else 0.0 for r in np.round(ranges, 4)],
+            "intensities": []}
+
+
 def foxglove_links(rec: TickRecord, robot: RobotParams, epoch_ns: int) -> dict:
     """foxglove.SceneUpdate: each link a cube (2l × body width), lifted links magenta."""
-    stamp_ns = epoch_ns + int(round(rec.t * 1e9))
-    stamp = {"sec": stamp_ns // 1_000_000_000, "nsec": stamp_ns % 1_000_000_000}
+    stamp = _stamp(rec.t, epoch_ns)
     cubes = []
     if np.all(np.isfinite(rec.q)):
         theta = link_angles(rec.q)
@@ -78,9 +112,7 @@ def foxglove_links(rec: TickRecord, robot: RobotParams, epoch_ns: int) -> dict:
         for i in range(robot.n):
             yaw = float(theta[i] - np.pi)
             cubes.append({
-                "pose": {"position": {"x": float(p[i, 0]), "y": float(p[i, 1]), "z": 0.03},
-                         "orientation": {"x": 0.0, "y": 0.0, "z": math.sin(yaw / 2),
-                                         "w": math.cos(yaw / 2)}},
+                "pose": _yaw_pose(p[i, 0], p[i, 1], yaw, 0.03),
                 "size": {"x": 2 * robot.l * 0.95, "y": robot.body_width, "z": 0.05},
                 "color": MAGENTA if (i + 1) in rec.lifted else GREY})
     return {"deletions": [], "entities": [{

@@ -78,7 +78,13 @@ def test_loop_drives_the_head_along_the_path_and_records(tmp_path):
         assert m == {**want, "t": rec.t}
     topics = {topic for topic, _ in msgs}
     assert {"/snake/meta", "/snake/state", "/snake/scan", "/snake/obstacles",
-            "/foxglove/links"} <= topics
+            "/foxglove/links", "/foxglove/obstacles", "/foxglove/scan"} <= topics
+    import base64
+    cloud = next(m for topic, m in msgs if topic == "/foxglove/obstacles")
+    xyzs = np.frombuffer(base64.b64decode(cloud["data"]), np.float32).reshape(-1, 4)
+    assert len(xyzs) > 0 and set(np.unique(xyzs[:, 3])) == {1.0}  # link-sensor points
+    links = next(m for topic, m in msgs if topic == "/foxglove/links")
+    assert len(links["entities"][0]["cubes"]) == 9
     meta = next(m for topic, m in msgs if topic == "/snake/meta")
     assert meta["robot"]["n"] == 9 and meta["field"]["name"] == "A"
 
