@@ -23,8 +23,11 @@ STOP_WITHIN = 0.3  # s, DESIGN §10 (0.25 s staleness + one tick + polling)
 
 
 # -- helpers --------------------------------------------------------------------------------
+_http = httpx.Client(timeout=5)  # one client: a new one per call costs ~0.1 s (TLS setup)
+
+
 def state(c) -> dict:
-    return httpx.get(c.url + "/api/state", timeout=5).json()
+    return _http.get(c.url + "/api/state").json()
 
 
 def progress(c, q0) -> float:
@@ -67,7 +70,11 @@ def time_until_stopped(c, timeout: float = 2.0) -> float:
         if cmd == [0.0, 0.0]:
             elapsed = time.monotonic() - t0
             c.age_at_stop = c.gate.state()["age"]  # since the last message the server got
-            assert state(c)["cmd"] == [0.0, 0.0]  # and /api/state says so too
+            # /api/state says so too (its payload may be up to 20 ms old: a shared cache)
+            deadline = time.monotonic() + 0.2
+            while state(c)["cmd"] != [0.0, 0.0]:
+                assert time.monotonic() < deadline, "/api/state disagrees with the loop"
+                time.sleep(0.01)
             return elapsed
         time.sleep(0.005)
     raise AssertionError(f"still moving {timeout} s later: {cmd} {status}")
@@ -138,7 +145,9 @@ def test_joystick_drives_forward_and_release_stops(make_console, new_page):
     page = open_console(new_page(), c)
     q0 = state(c)["q"]
     joystick_press(page, up=0.8)
-    s = wait_moving(c)
+    wait_moving(c)
+    time.sleep(0.2)
+    s = state(c)
     assert s["cmd"][0] > 0.05 and abs(s["cmd"][1]) < 0.02  # straight up: forward, no turn
     time.sleep(1.0)
     moved = progress(c, q0)

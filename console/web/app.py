@@ -124,14 +124,13 @@ class Console:
         self.loop = loop
         self.gate = gate
         self.settings = settings
-        self.viser: Any = None
         self.scene: Any = None
-        self.updater: Any = None
+        """The running 3D view (:mod:`console.web.scene_runner`), None when off."""
         self.proxy = ViserProxy(settings.viser_host, self.viser_port)
         self._state_cache: tuple[float, dict[str, Any]] | None = None
 
     def viser_port(self) -> int | None:
-        return None if self.viser is None else int(self.viser.get_port())
+        return None if self.scene is None else self.scene.port()
 
     def state(self, max_age: float = 0.02) -> dict[str, Any]:
         """Status payload, computed at most every ``max_age`` s however many clients ask."""
@@ -140,8 +139,9 @@ class Console:
         if cached is not None and now - cached[0] < max_age:
             return cached[1]
         payload = status_payload(self.loop.snapshot(), self.gate)
-        payload["viser"] = {"running": self.viser is not None,
-                            "clients": 0 if self.viser is None else len(self.viser.get_clients())}
+        scene = self.scene.status() if self.scene is not None else {}
+        payload["viser"] = {"running": bool(scene.get("running")),
+                            "clients": scene.get("viser_clients", 0)}
         self._state_cache = (now, payload)
         return payload
 
@@ -149,15 +149,14 @@ class Console:
         return Path(self.loop.recordings_dir)
 
     def start_scene(self) -> None:
-        import viser  # imported here: the API-only app does not need it
+        from .scene_runner import ProcessScene, ThreadScene
 
-        from .scene import SceneUpdater, SnakeScene
-
-        self.viser = viser.ViserServer(host=self.settings.viser_host,
-                                       port=self.settings.viser_port, verbose=False)
-        self.scene = SnakeScene(self.viser, self.loop.robot, self.settings.trail_length)
-        self.updater = SceneUpdater(self.scene, self.loop.snapshot, self.settings.scene_rate_hz)
-        self.updater.start()
+        cls = ProcessScene if self.settings.scene_process else ThreadScene
+        scene = cls(self.loop.snapshot, self.loop.robot, self.settings.viser_host,
+                    self.settings.viser_port, self.settings.scene_rate_hz,
+                    self.settings.trail_length)
+        scene.start()
+        self.scene = scene
 
 
 def get_console(request: Request) -> Console:
@@ -224,15 +223,11 @@ def create_app(loop: Any, gate: TeleopGate, settings: ConsoleSettings | None = N
                     await _call(hook)
                 except Exception:
                     log.exception("shutdown hook failed")
-            steps: list[tuple[str, Callable[[], Any]]] = [
-                ("scene updater", lambda: console.updater and console.updater.stop()),
-                ("viser server", lambda: console.viser and console.viser.stop()),
-            ]
-            for name, step in steps:
-                try:
-                    await asyncio.to_thread(step)
-                except Exception:
-                    log.exception("stopping the %s failed", name)
+            try:
+                if console.scene is not None:
+                    await asyncio.to_thread(console.scene.stop)
+            except Exception:
+                log.exception("stopping the 3D view failed")
             try:
                 await console.proxy.stop()
             except Exception:
@@ -353,9 +348,9 @@ def create_app(loop: Any, gate: TeleopGate, settings: ConsoleSettings | None = N
     @app.get("/api/scene")
     async def api_scene(c: ConsoleDep):
         if c.scene is None:
-            return {"running": False, "nodes": [], "frames": 0}
-        return {"running": True, "nodes": c.scene.node_names(), "frames": c.updater.frames,
-                "errors": c.updater.errors, "viser_clients": len(c.viser.get_clients())}
+            return {"running": False, "nodes": [], "frames": 0, "errors": 0,
+                    "viser_clients": 0}
+        return c.scene.status()
 
     # -- WebSockets --------------------------------------------------------------------------
     @app.websocket("/ws/control")

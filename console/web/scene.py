@@ -105,6 +105,9 @@ class SnakeScene:
         self.robot = robot
         self._handles: dict[str, Any] = {}
         self._map_version: int | None = None
+        self._map_sent = -1e9
+        self.map_period = 2.0
+        """Shortest interval between two occupancy map images sent to the browser (s)."""
         self._map_shape: tuple[int, ...] | None = None
         self._obstacle_key: tuple[np.ndarray, np.ndarray] | None = None
         self._scan_key: int | None = None
@@ -289,6 +292,10 @@ class SnakeScene:
     def _update_map(self, grid: dict[str, Any] | None) -> None:
         if not grid or grid.get("version") == self._map_version:
             return
+        now = time.monotonic()
+        if now - self._map_sent < self.map_period:  # a PNG of the map is big: not every scan
+            return
+        self._map_sent = now
         image = np.asarray(grid["image"])
         if image.ndim != 2 or image.size == 0:
             return
@@ -409,6 +416,8 @@ class SceneUpdater:
         self._thread: threading.Thread | None = None
         self.frames = 0
         self.errors = 0
+        self.frame_ms: deque[float] = deque(maxlen=200)
+        """Durations of the latest frames (ms)."""
 
     def start(self) -> None:
         self._thread = threading.Thread(target=self._run, name="scene-updater", daemon=True)
@@ -422,9 +431,11 @@ class SceneUpdater:
     def _run(self) -> None:
         next_t = time.monotonic()
         while not self._stop.is_set():
+            t0 = time.perf_counter()
             try:
                 self.scene.update(self._snapshot())
                 self.frames += 1
+                self.frame_ms.append((time.perf_counter() - t0) * 1e3)
             except Exception:  # keep drawing: a bad frame must not kill the view
                 self.errors += 1
                 if self.errors <= 3 or self.errors % 100 == 0:

@@ -41,8 +41,10 @@ class ConsoleSettings:
     """viser's port (0: a free port)."""
     scene: bool = True
     """Run the viser scene (False: API and page only, for tests that need no 3D view)."""
-    scene_rate_hz: float = 15.0
+    scene_rate_hz: float = 10.0
     """Scene update rate (Hz)."""
+    scene_process: bool = True
+    """Run viser and the scene in a child process (off the control loop's GIL)."""
     state_rate_hz: float = 15.0
     """Rate of /ws/state pushes (Hz)."""
     assets_dir: Path = field(default=ASSETS_DIR)

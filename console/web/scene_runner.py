@@ -1,0 +1,248 @@
+"""Where the viser scene runs: in a thread of the console process, or in its own process.
+
+viser's server (its event loop, message serialisation) and the scene updates cost CPU under
+the GIL; measured in one process with the control loop, a browser attached cut the loop from
+~97 Hz to ~74 Hz (p99 period 10 → 41 ms). :class:`ProcessScene` (the default) moves viser and
+:class:`~console.web.scene.SnakeScene` into a child process: the console only takes a
+snapshot at the scene rate, drops what the child already has (the map image when its version
+did not change) and pipes it over. The child binds viser to loopback and reports its port; the
+``/viser/`` proxy reaches it there. :class:`ThreadScene` keeps everything in-process.
+
+Both offer ``start()``, ``stop()``, ``port()``, ``status()`` and ``clear_trails()``.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing as mp
+import signal
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from typing import Any
+
+from controller.robot import RobotParams
+
+log = logging.getLogger(__name__)
+
+Snapshot = Callable[[], dict[str, Any]]
+_STATUS_PERIOD = 0.5
+
+
+def _frame_stats(ms: deque[float] | list[float]) -> dict[str, float | None]:
+    s = sorted(ms)
+    return {"p50": s[len(s) // 2] if s else None, "max": s[-1] if s else None}
+
+
+class ThreadScene:
+    """viser and the scene updater in this process (threads)."""
+
+    def __init__(self, snapshot: Snapshot, robot: RobotParams, host: str, port: int,
+                 rate_hz: float, trail_length: int) -> None:
+        self._args = (snapshot, robot, host, port, rate_hz, trail_length)
+        self.viser: Any = None
+        self.scene: Any = None
+        self.updater: Any = None
+
+    def start(self) -> None:
+        import viser
+
+        from .scene import SceneUpdater, SnakeScene
+
+        snapshot, robot, host, port, rate_hz, trail_length = self._args
+        self.viser = viser.ViserServer(host=host, port=port, verbose=False)
+        self.scene = SnakeScene(self.viser, robot, trail_length)
+        self.updater = SceneUpdater(self.scene, snapshot, rate_hz)
+        self.updater.start()
+
+    def stop(self) -> None:
+        errors = []
+        for step in (lambda: self.updater and self.updater.stop(),
+                     lambda: self.viser and self.viser.stop()):
+            try:
+                step()
+            except Exception as exc:  # the next step still runs
+                errors.append(exc)
+        if errors:
+            raise errors[0]
+
+    def port(self) -> int | None:
+        return None if self.viser is None else int(self.viser.get_port())
+
+    def status(self) -> dict[str, Any]:
+        if self.scene is None:
+            return {"running": False, "nodes": [], "frames": 0, "errors": 0,
+                    "viser_clients": 0, "frame_ms": _frame_stats([])}
+        return {"running": True, "nodes": self.scene.node_names(),
+                "frames": self.updater.frames, "errors": self.updater.errors,
+                "viser_clients": len(self.viser.get_clients()),
+                "frame_ms": _frame_stats(self.updater.frame_ms), "process": False}
+
+    def clear_trails(self) -> None:
+        if self.scene is not None:
+            self.scene.clear_trails()
+
+
+def _child_main(conn: Any, robot: RobotParams, host: str, port: int, trail_length: int) -> None:
+    """The scene process: viser + SnakeScene, fed snapshots over ``conn``."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when we stop
+    import viser
+
+    from .scene import SnakeScene
+
+    server = viser.ViserServer(host=host, port=port, verbose=False)
+    scene = SnakeScene(server, robot, trail_length)
+    conn.send({"type": "ready", "port": int(server.get_port())})
+    frames = errors = 0
+    frame_ms: deque[float] = deque(maxlen=200)
+    grid: dict[str, Any] | None = None
+    last_status = 0.0
+    try:
+        running = True
+        while running:
+            snap = None
+            if conn.poll(_STATUS_PERIOD):
+                while True:  # take everything queued; only the newest snapshot is drawn
+                    msg = conn.recv()
+                    kind = msg.get("type")
+                    if kind == "stop":
+                        running = False
+                    elif kind == "clear_trails":
+                        scene.clear_trails()
+                    elif kind == "snapshot":
+                        snap = msg["snap"]
+                        m = snap.get("map")
+                        if m is not None and "image" in m:
+                            grid = m  # the feeder sends an image only when its version changes
+                    if not conn.poll():
+                        break
+            if snap is not None and running:
+                if grid is not None:
+                    snap["map"] = grid
+                t0 = time.perf_counter()
+                try:
+                    scene.update(snap)
+                    frames += 1
+                    frame_ms.append((time.perf_counter() - t0) * 1e3)
+                except Exception:
+                    errors += 1
+                    if errors <= 3 or errors % 100 == 0:
+                        log.exception("scene update failed (%d errors)", errors)
+            now = time.monotonic()
+            if now - last_status >= _STATUS_PERIOD:
+                last_status = now
+                conn.send({"type": "status", "nodes": scene.node_names(), "frames": frames,
+                           "errors": errors, "viser_clients": len(server.get_clients()),
+                           "frame_ms": _frame_stats(frame_ms)})
+    except (EOFError, OSError, KeyboardInterrupt):
+        pass
+    finally:
+        try:
+            server.stop()
+        except Exception:
+            pass
+
+
+class ProcessScene:
+    """viser and the scene in a child process (``spawn``), fed by a thread at ``rate_hz``."""
+
+    def __init__(self, snapshot: Snapshot, robot: RobotParams, host: str, port: int,
+                 rate_hz: float, trail_length: int, start_timeout: float = 60.0) -> None:
+        self._snapshot = snapshot
+        self._robot, self._host, self._port_req = robot, host, port
+        self._period = 1.0 / rate_hz
+        self._trail_length = trail_length
+        self._timeout = start_timeout
+        self._ctx = mp.get_context("spawn")
+        self._proc: Any = None
+        self._conn: Any = None
+        self._port: int | None = None
+        self._status: dict[str, Any] = {}
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._send_lock = threading.Lock()
+        self._map_version: Any = object()
+        self.dropped = 0
+
+    def start(self) -> None:
+        parent, child = self._ctx.Pipe(duplex=True)
+        self._proc = self._ctx.Process(
+            target=_child_main, name="snake-console-scene", daemon=True,
+            args=(child, self._robot, self._host, self._port_req, self._trail_length))
+        self._proc.start()
+        child.close()
+        self._conn = parent
+        if not parent.poll(self._timeout):
+            self._proc.kill()
+            raise TimeoutError("the scene process did not start")
+        ready = parent.recv()
+        self._port = int(ready["port"])
+        self._thread = threading.Thread(target=self._feed, name="scene-feeder", daemon=True)
+        self._thread.start()
+
+    def _send(self, msg: dict[str, Any]) -> None:
+        with self._send_lock:
+            self._conn.send(msg)
+
+    def _feed(self) -> None:
+        next_t = time.monotonic()
+        while not self._stop.is_set():
+            try:
+                snap = dict(self._snapshot())
+                grid = snap.get("map")
+                if grid:
+                    if grid.get("version") == self._map_version:
+                        snap["map"] = {k: v for k, v in grid.items() if k != "image"}
+                    else:
+                        self._map_version = grid.get("version")
+                self._send({"type": "snapshot", "snap": snap})
+                while self._conn.poll():
+                    msg = self._conn.recv()
+                    if msg.get("type") == "status":
+                        self._status = msg
+            except (EOFError, OSError, BrokenPipeError):
+                log.error("the scene process went away; the 3D view stops updating")
+                return
+            except Exception:
+                self.dropped += 1
+                if self.dropped <= 3:
+                    log.exception("scene feed failed")
+            next_t += self._period
+            delay = next_t - time.monotonic()
+            if delay < 0:
+                next_t, delay = time.monotonic(), 0.0
+            self._stop.wait(delay)
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(5)
+        try:
+            if self._conn is not None:
+                self._send({"type": "stop"})
+        except (OSError, BrokenPipeError):
+            pass
+        if self._proc is not None:
+            self._proc.join(5)
+            if self._proc.is_alive():
+                self._proc.kill()
+                self._proc.join(2)
+        if self._conn is not None:
+            self._conn.close()
+
+    def port(self) -> int | None:
+        return self._port
+
+    def status(self) -> dict[str, Any]:
+        s = self._status
+        alive = self._proc is not None and self._proc.is_alive()
+        return {"running": alive, "nodes": s.get("nodes", []), "frames": s.get("frames", 0),
+                "errors": s.get("errors", 0), "viser_clients": s.get("viser_clients", 0),
+                "frame_ms": s.get("frame_ms", _frame_stats([])), "process": True}
+
+    def clear_trails(self) -> None:
+        try:
+            self._send({"type": "clear_trails"})
+        except (OSError, BrokenPipeError, AttributeError):
+            pass
