@@ -18,6 +18,7 @@ sensor origin (on the body surface) along its direction.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -43,7 +44,21 @@ class SensorMounting:
 
 
 def sensor_mounting(robot: RobotParams) -> SensorMounting:
-    """The DESIGN §4 mounting for ``robot`` (index order in the module docstring)."""
+    """The DESIGN §4 mounting for ``robot`` (index order in the module docstring).
+
+    Cached per (hashable) robot; the arrays are read-only."""
+    try:
+        return _mounting_cached(robot)
+    except TypeError:  # an unhashable robot (e.g. a list in a field): build it each time
+        return _mounting(robot)
+
+
+@lru_cache(maxsize=16)
+def _mounting_cached(robot: RobotParams) -> SensorMounting:
+    return _mounting(robot)
+
+
+def _mounting(robot: RobotParams) -> SensorMounting:
     n, half_w = robot.n, robot.body_width / 2.0
     link = np.repeat(np.arange(1, n + 1), 2)
     origin = np.tile([[0.0, half_w], [0.0, -half_w]], (n, 1))
@@ -52,6 +67,8 @@ def sensor_mounting(robot: RobotParams) -> SensorMounting:
         link = np.append(link, 1)
         origin = np.vstack([origin, [[robot.l, 0.0]]])
         yaw = np.append(yaw, 0.0)
+    for a in (link, origin, yaw):
+        a.flags.writeable = False
     rs = robot.range_sensor
     return SensorMounting(link=link, origin=origin, yaw=yaw, min_range=rs.min_range,
                           max_range=rs.max_range)
