@@ -263,7 +263,7 @@
   function makeChart(el, label, color) {
     const opts = {width: el.clientWidth || 360, height: 110, legend: {show: false},
       scales: {x: {time: false}}, axes: [{size: 24}, {size: 44}],
-      series: [{}, {label, stroke: color, width: 1.5}]};
+      series: [{}, {label, stroke: color, width: 1.5, spanGaps: true}]};
     return new uPlot(opts, [[], []], el);
   }
   const chartV = makeChart($("chart-V"), "V", "#1d5fbf");
@@ -357,7 +357,9 @@
     const h = m.health || {};
     $("st-health").textContent = (h.ok ? "ok" : "FAULT") + (h.message ? ": " + h.message : "");
     $("st-obs").textContent = `${m.n_obstacles} points, scan ${m.n_scan}, map v${m.map_version ?? "—"}`;
-    $("st-slam").textContent = m.slam ? JSON.stringify(m.slam).slice(0, 80) : "—";
+    $("st-slam").textContent = m.slam ? Object.entries(m.slam).filter(([, v]) =>
+      v === null || typeof v !== "object").map(([k, v]) =>
+      `${k} ${typeof v === "number" ? fmt(v, 3) : v}`).join(", ") : "—";
     $("field-name").textContent = m.field && m.field.name ? "field " + m.field.name : "";
     if (!(now < pending.case)) {
       document.querySelectorAll("input[name=case]").forEach((el) => {

@@ -1,0 +1,151 @@
+"""The viser scene (console.web.scene) and its runners, and the /viser/ reverse proxy."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import time
+
+import httpx
+import numpy as np
+import pytest
+import viser
+import websockets
+
+from console.web.scene import LIFTED_COLOR, SnakeScene, moving_position
+from controller.robot import RobotParams
+
+
+def test_moving_position_follows_waypoints():
+    motion = {"waypoints": [[1.0, 0.0], [1.0, 1.0]], "speed": 0.5, "loop": False}
+    assert np.allclose(moving_position([0.0, 0.0], motion, 0.0), [0.0, 0.0])
+    assert np.allclose(moving_position([0.0, 0.0], motion, 1.0), [0.5, 0.0])
+    assert np.allclose(moving_position([0.0, 0.0], motion, 3.0), [1.0, 0.5])
+    assert np.allclose(moving_position([0.0, 0.0], motion, 100.0), [1.0, 1.0])  # stays
+    loop = dict(motion, loop=True)  # 1 + 1 + √2 around
+    period = (2 + math.sqrt(2)) / 0.5
+    assert np.allclose(moving_position([0.0, 0.0], loop, period), [0.0, 0.0])
+    assert np.allclose(moving_position([0.0, 0.0], loop, period + 1.0), [0.5, 0.0])
+    assert np.allclose(moving_position([2.0, 3.0], None, 5.0), [2.0, 3.0])
+
+
+@pytest.fixture(scope="module")
+def server():
+    s = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    yield s
+    s.stop()
+
+
+def snapshot(robot: RobotParams, **over):
+    q = np.array([0.0, 0.0, math.pi] + [0.3, -0.3] * ((robot.n - 1) // 2) + [0.1] * (
+        (robot.n - 1) % 2))
+    snap = {"t": 1.0, "q": q, "q_true": q.tolist(), "lifted": [4, 5], "cmd": [0.05, 0.0],
+            "obstacles": np.array([[0.5, 0.2], [0.6, 0.2]]),
+            "obstacle_sources": np.array([1, 2], np.uint8), "scan_points": None,
+            "map": {"version": 1, "origin": [-1.0, -1.0], "resolution": 0.05,
+                    "image": np.full((20, 30), 127, np.uint8)},
+            "field": {"name": "t", "bounds": [-1, -1, 2, 1], "path": [[0, 0], [1, 0]],
+                      "goal": {"center": [1.5, 0.0], "radius": 0.2},
+                      "obstacles": [{"type": "polygon", "points": [[0, 0.5], [1, 0.5], [1, 0.6]]},
+                                    {"type": "segment", "a": [0, -0.5], "b": [1, -0.5]},
+                                    {"type": "circle", "center": [1, 0], "radius": 0.1},
+                                    {"type": "box", "center": [1, 0.3], "size": [0.1, 0.1],
+                                     "motion": {"waypoints": [[1, 0.8]], "speed": 0.1}},
+                                    {"type": "bogus"}]}}
+    snap.update(over)
+    return snap
+
+
+def test_scene_builds_and_updates_through_handles(server):
+    robot = RobotParams()
+    scene = SnakeScene(server, robot)
+    snap = snapshot(robot)
+    scene.update(snap)
+    nodes = set(scene.node_names())
+    assert {f"/snake/link_{i}" for i in range(1, robot.n + 1)} <= nodes
+    assert {"/map/occupancy", "/obstacles/points", "/field/path", "/field/goal",
+            "/field/obstacles/0", "/field/obstacles/3", "/snake/cmd"} <= nodes
+    assert "/field/obstacles/4" not in nodes  # unknown obstacle types are skipped
+    link4 = scene._handles["/snake/link_4"]
+    assert tuple(link4.color) == LIFTED_COLOR
+    assert tuple(scene._handles["/snake/link_3"].color) != LIFTED_COLOR
+    assert scene.cmd_arrow.visible
+    box = scene._handles["/field/obstacles/3"]
+    y0 = float(box.position[1])
+    scene.update(snapshot(robot, t=3.0, lifted=[], cmd=[0.0, 0.0]))
+    assert float(box.position[1]) > y0  # the moving obstacle moved
+    assert tuple(link4.color) != LIFTED_COLOR and not scene.cmd_arrow.visible
+    head = scene.links[0]
+    assert np.allclose(np.asarray(head.position)[:2], [0.0, 0.0])
+
+
+@pytest.mark.parametrize("over", [
+    {"q": None}, {"q": [1.0, 2.0]}, {"q": [math.nan] * 11}, {"obstacles": None},
+    {"obstacles": np.zeros((0, 2)), "obstacle_sources": np.zeros(0, np.uint8)},
+    {"obstacle_sources": None}, {"map": None}, {"field": None}, {"cmd": None},
+    {"lifted": None}, {"scan_points": np.array([[0.1, 0.2]])}, {"q_true": None},
+])
+def test_scene_tolerates_partial_snapshots(server, over):
+    robot = RobotParams()
+    scene = SnakeScene(server, robot)
+    scene.update(snapshot(robot, **over))
+    scene.update({})  # before the loop's first tick
+
+
+def test_map_is_resent_only_when_its_version_changes(server):
+    robot = RobotParams()
+    scene = SnakeScene(server, robot)
+    scene.map_period = 0.0
+    scene.update(snapshot(robot))
+    handle = scene._handles["/map/occupancy"]
+    img2 = np.zeros((20, 30), np.uint8)
+    scene.update(snapshot(robot, map={"version": 1, "origin": [-1, -1], "resolution": 0.05,
+                                      "image": img2}))
+    assert np.array_equal(handle.image[..., 0], np.full((20, 30), 128, np.uint8))
+    scene.update(snapshot(robot, map={"version": 2, "origin": [-1, -1], "resolution": 0.05,
+                                      "image": img2}))
+    assert np.all(handle.image == 255)
+
+
+@pytest.mark.parametrize("process", [True, False])
+def test_scene_runner_and_proxy(make_console, process):
+    c = make_console(scene=True, scene_process=process)
+    u = c.url
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:
+        sc = httpx.get(u + "/api/scene").json()
+        if sc["frames"] > 3 and sc["nodes"]:
+            break
+        time.sleep(0.1)
+    assert sc["running"] and sc["process"] is process and sc["errors"] == 0
+    assert "/snake/link_1" in sc["nodes"]
+    r = httpx.get(u + "/viser/")
+    assert r.status_code == 200 and b"<html" in r.content[:2000].lower()
+    assert httpx.get(u + "/viser").status_code in (200, 307)
+
+    async def ws():
+        async with websockets.connect(c.ws_url + "/viser",
+                                      subprotocols=[f"viser-v{viser.__version__}"]) as w:
+            assert w.subprotocol == f"viser-v{viser.__version__}"
+            frame = await asyncio.wait_for(w.recv(), 10)
+            assert isinstance(frame, bytes) and frame
+    asyncio.run(ws())
+    port = c.app.state.console.viser_port()
+    assert port and port != c.server.port
+    httpx.post(u + "/api/reset")  # clears the trails without error
+
+
+def test_viser_proxy_is_guarded_by_the_token(make_console):
+    token = "scene-token-0123456789"
+    c = make_console(host="0.0.0.0", token=token, scene=True)
+    assert httpx.get(c.url + "/viser/").status_code == 401
+    assert httpx.get(c.url + "/viser/", params={"token": token}).status_code == 200
+
+    async def ws():
+        with pytest.raises(websockets.InvalidStatus):
+            async with websockets.connect(c.ws_url + "/viser"):
+                pass
+        async with websockets.connect(c.ws_url + f"/viser?token={token}",
+                                      subprotocols=[f"viser-v{viser.__version__}"]) as w:
+            assert await asyncio.wait_for(w.recv(), 10)
+    asyncio.run(ws())
