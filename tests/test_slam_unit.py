@@ -167,12 +167,13 @@ def test_gauss_newton_step_points_downhill():
     assert np.all(np.linalg.eigvalsh(H) > 0)
 
 
-def test_processor_tracks_a_drive_with_and_without_prior():
+def test_processor_tracks_a_drive_with_prior_without_and_constant_velocity():
     rng = np.random.default_rng(0)
     poses = [np.array([0.05 * k - 1.0, 0.02 * k - 0.5, 0.03 * k]) for k in range(25)]
-    for use_prior in (False, True):
+    for use_prior, cv in ((False, False), (True, False), (False, True)):
         p = SlamProcessor(SlamConfig(resolution=0.05, size=256, update_distance=0.1,
-                                     update_angle=0.1),
+                                     update_angle=0.1, constant_velocity=cv,
+                                     restart_from_last=cv),
                           initial_pose_world=tuple(poses[0]))
         for k, pose in enumerate(poses):
             delta = relative(poses[k - 1], pose) if (use_prior and k) else None
@@ -283,3 +284,14 @@ def test_motion_prior_holds_the_pose_where_the_scan_says_nothing():
     res = p.update(scan, delta_base=np.array([0.3, 0.0, 0.0]))
     assert res.pose_world[0] == pytest.approx(0.3, abs=0.02)
     assert abs(res.pose_world[1]) < 0.01
+
+
+def test_constant_velocity_guess_repeats_the_last_motion():
+    p = SlamProcessor(SlamConfig(resolution=0.05, size=256, constant_velocity=True))
+    first = p.update(room_scan([0.0, 0.0, 0.0])).pose_world
+    second = p.update(room_scan([0.1, 0.0, 0.05]), pose_hint=np.array([0.1, 0.0, 0.05]))
+    assert second.pose_world == pytest.approx([0.1, 0.0, 0.05], abs=0.01)
+    blind = LaserScan(np.full(10, np.nan), np.linspace(-1, 1, 10), 30.0, 0.0)
+    res = p.update(blind)                      # nothing to match: the guess is the result
+    expected = compose(second.pose_world, relative(first, second.pose_world))
+    assert res.pose_world == pytest.approx(expected)

@@ -5,7 +5,8 @@ One job: hector's ``HectorSlamProcessor::update(dataContainer, poseHintWorld)``.
 1. drop invalid beams (NaN, ±inf, zero, shorter than ``laser_min_dist``, at or beyond
    ``laser_max_dist`` / the sensor's maximum), counting each reason (``BeamStats``);
 2. take the initial guess: ``pose_hint`` if given, else the last pose composed with the motion
-   prior ``delta_base`` (odometry delta or commanded velocity × dt) if given, else the last pose;
+   prior ``delta_base`` (odometry delta or commanded velocity × dt) if given, else (with
+   ``constant_velocity``) with the last scan-to-scan motion, else the last pose;
 3. match the scan to the map coarse to fine (``matcher.match``; optionally with the heading
    search, the motion-prior term and a second start from the last pose, see ``SlamConfig``);
 4. if the matched pose is more than ``update_distance`` m or ``update_angle`` rad from the pose of
@@ -131,8 +132,11 @@ class SlamConfig:
     search_half_width, search_step : heading search before matching, rad (0 = off).
     prior_sigma_xy, prior_sigma_theta : m, rad; when both > 0 and a motion prior
         (``delta_base``) is given, the match is pulled towards it (0 = off, pure hector).
-    restart_from_last : with a motion prior, also start a match from the last pose and keep the
-        better fit (guards against odometry glitches: stalls, jumps, late headings).
+    restart_from_last : with a predicted guess (motion prior or constant velocity), also start a
+        match from the last pose and keep the better fit (guards against odometry glitches:
+        stalls, jumps, late headings, and against sudden changes of motion).
+    constant_velocity : without a motion prior, guess the last pose composed with the last
+        scan-to-scan motion (a constant-velocity model) instead of the last pose.
     center_world : world position (m) of the map centre (the first pose is the world origin).
     """
 
@@ -153,6 +157,7 @@ class SlamConfig:
     prior_sigma_xy: float = 0.0
     prior_sigma_theta: float = 0.0
     restart_from_last: bool = False
+    constant_velocity: bool = False
     center_world: tuple[float, float] = (0.0, 0.0)
 
 
@@ -187,6 +192,7 @@ class SlamProcessor:
         self.n_scans = 0
         self.n_map_updates = 0
         self._laser = np.asarray(cfg.laser_pose_base, dtype=float)
+        self._last_delta: np.ndarray | None = None
 
     def scan_points_base(self, scan: LaserScan) -> tuple[np.ndarray, BeamStats]:
         """Valid end points of a scan in the base frame (m), shape (N, 2), and the beam counts."""
@@ -204,10 +210,15 @@ class SlamProcessor:
         points_base, stats = self.scan_points_base(scan)
         self.stats += stats
         self.n_scans += 1
+        predicted = False
         if pose_hint is not None:
             guess = np.asarray(pose_hint, dtype=float)
         elif delta_base is not None:
             guess = compose(self.pose_world, np.asarray(delta_base, dtype=float))
+            predicted = True
+        elif cfg.constant_velocity and self._last_delta is not None:
+            guess = compose(self.pose_world, self._last_delta)
+            predicted = True
         else:
             guess = self.pose_world
         result = None
@@ -219,9 +230,9 @@ class SlamProcessor:
         else:
             result = match(self.map, guess, points_base, cfg.coarse_steps, cfg.fine_steps,
                            cfg.search_half_width, cfg.search_step, sigma,
-                           (self.pose_world,) if (cfg.restart_from_last
-                                                  and delta_base is not None) else ())
+                           (self.pose_world,) if (cfg.restart_from_last and predicted) else ())
             pose = result.pose_world
+        self._last_delta = relative(self.pose_world, pose)
         self.pose_world = pose
         updated = False
         if self._last_update_pose is None or self._moved_enough(pose):
