@@ -28,14 +28,24 @@ POSE_SOURCES = ("truth", "odometry", "slam")
 
 class AutopilotSource:
     """The operator stand-in: pure pursuit of the field's path from the true head pose (the
-    operator sees the robot), as a loop command source ``f(now) -> (v_t, v_r, Status)``."""
+    operator sees the robot), as a loop command source ``f(now) -> (v_t, v_r, Status)``.
 
-    def __init__(self, backend: SimBackend, pilot: PurePursuit):
-        self.backend, self.pilot = backend, pilot
+    Like the console's joystick it updates at ``rate`` (20 Hz, the teleop heartbeat) and the
+    loop holds the last command in between. Time is the backend's clock, so headless runs on a
+    simulated clock behave the same at any speed.
+    """
+
+    def __init__(self, backend: SimBackend, pilot: PurePursuit, rate: float = 20.0):
+        self.backend, self.pilot, self.period = backend, pilot, 1.0 / rate
+        self._next, self._cmd = -np.inf, (0.0, 0.0, Status.IDLE)
 
     def __call__(self, now: float) -> tuple[float, float, Status]:
-        v_t, v_r = self.pilot.command(self.backend.q_true[:3])
-        return v_t, v_r, Status.OK if (v_t or v_r) else Status.IDLE
+        t = self.backend.clock.now()
+        if t >= self._next - 1e-9:
+            self._next = t + self.period
+            v_t, v_r = self.pilot.command(self.backend.q_true[:3])
+            self._cmd = (v_t, v_r, Status.OK if (v_t or v_r) else Status.IDLE)
+        return self._cmd
 
 
 @dataclass
@@ -96,6 +106,7 @@ def build_sim_session(field: str | Field = "A", case: int | str = 1, pose: str =
         backend.reset()
         if pilot is not None:
             pilot.pilot = PurePursuit.for_field(backend.field, speed=speed)
+            pilot._next = -np.inf
         return backend.field.head.copy()
 
     loop = ControlLoop(backend, robot, params, source, pose_source, perception, rate=rate,

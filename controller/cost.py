@@ -80,10 +80,12 @@ def evaluate(q: np.ndarray, grounded: np.ndarray, obstacles: ObstacleIndex,
 
     # V_o (eq. 9): links 2..n only.
     radius = params.d0 if d_query is None else max(d_query, params.d0)
-    d_body, o_body = obstacles.nearest(p[..., 1:, :], max_distance=radius)
-    d_head = (obstacles.nearest(p[..., 0, :], max_distance=radius)[0] if head_distance
-              else np.full(d_body.shape[:-1], np.inf))
-    d = np.concatenate([d_head[..., None], d_body], axis=-1)
+    if head_distance:  # one query for all links
+        d, o = obstacles.nearest(p, max_distance=radius)
+        d_body, o_body = d[..., 1:], o[..., 1:, :]
+    else:
+        d_body, o_body = obstacles.nearest(p[..., 1:, :], max_distance=radius)
+        d = np.concatenate([np.full(d_body.shape[:-1] + (1,), np.inf), d_body], axis=-1)
     V_o = np.sum(f_obstacle(d_body, params.d0), axis=-1)
 
     V = params.a_s * V_s + params.a_l * V_l + params.a_o * V_o
