@@ -10,6 +10,7 @@ is real or simulated.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -42,6 +43,14 @@ class StepResult:
     limited_joints: list[int] = field(default_factory=list)
 
 
+@lru_cache(maxsize=512)
+def _mode_arrays(lifted: frozenset[int], n: int, delta: float) -> tuple[np.ndarray, np.ndarray]:
+    """ψ_d and the grounded mask of a mode (read-only, cached: modes repeat every tick)."""
+    psi, g = pitch_reference(lifted, n, delta), grounded_mask([lifted], n)[0]
+    psi.flags.writeable = g.flags.writeable = False
+    return psi, g
+
+
 def joint_step(q: np.ndarray, lifted: frozenset[int], cmd: tuple[float, float],
                obstacles: ObstacleIndex, robot: RobotParams, params: ControllerParams,
                dt: float) -> StepResult:
@@ -53,14 +62,13 @@ def joint_step(q: np.ndarray, lifted: frozenset[int], cmd: tuple[float, float],
     dt : control period (s), over which the joint-angle limit must hold
     """
     n = robot.n
-    psi_ref = pitch_reference(lifted, n, robot.lift_angle)
+    psi_ref, g = _mode_arrays(lifted, n, robot.lift_angle)
     q = np.asarray(q, dtype=float)
     if q.shape != (n + 2,) or not np.all(np.isfinite(q)) or not np.all(np.isfinite(cmd)):
         zero = np.zeros(n - 1)
         nan = np.full((), np.nan)
         terms = CostTerms(V=nan, V_s=nan, V_l=nan, V_o=nan, det=nan, d=np.full(n, np.inf))
         return StepResult(zero, psi_ref, lifted, terms, Status.BAD_INPUT)
-    g = grounded_mask([lifted], n)[0]
     geom = geometry(q, robot.l, gradients=True)
     terms = evaluate(q, g, obstacles, params, robot.l, geom=geom, d_query=DISPLAY_RANGE)
     w_dot_d = head_velocity_desired(q[2], cmd[0], cmd[1])
