@@ -341,6 +341,35 @@ def make_console(tmp_path: Path) -> Iterator[Callable[..., RunningConsole]]:
         rc.close()
 
 
+def run_coroutine(coro: Any, timeout: float = 300.0) -> Any:
+    """``asyncio.run(coro)`` in a fresh thread: Playwright's sync API keeps an event loop
+    running on the main thread for the whole session, where ``asyncio.run`` would refuse."""
+    import asyncio
+
+    out: dict[str, Any] = {}
+
+    def target() -> None:
+        try:
+            out["value"] = asyncio.run(coro)
+        except BaseException as exc:  # re-raised in the test's thread
+            out["error"] = exc
+
+    t = threading.Thread(target=target, name="test-asyncio", daemon=True)
+    t.start()
+    t.join(timeout)
+    if t.is_alive():
+        raise TimeoutError(f"coroutine still running after {timeout} s")
+    if "error" in out:
+        raise out["error"]
+    return out.get("value")
+
+
+@pytest.fixture
+def run_async() -> Callable[..., Any]:
+    """``run_async(coro)``: run a coroutine to completion (see :func:`run_coroutine`)."""
+    return run_coroutine
+
+
 # -- headless Chromium -------------------------------------------------------------------------
 @pytest.fixture(scope="session")
 def browser() -> Iterator[Any]:

@@ -188,7 +188,7 @@ def test_reads_stay_open_off_loopback(guarded):
     assert httpx.get(guarded.url + "/").status_code == 200
 
 
-def test_control_socket_refused_without_token(guarded):
+def test_control_socket_refused_without_token(guarded, run_async):
     async def run():
         async with ws_connect(guarded.ws_url + "/ws/control") as ws:
             m = await recv_json(ws)
@@ -202,10 +202,10 @@ def test_control_socket_refused_without_token(guarded):
         async with ws_connect(guarded.ws_url + "/ws/control",
                               additional_headers={"x-snake-token": TOKEN}) as ws:
             assert (await recv_json(ws))["owner"] is True
-    asyncio.run(run())
+    run_async(run())
 
 
-def test_cross_origin_is_refused(make_console):
+def test_cross_origin_is_refused(make_console, run_async):
     c = make_console()
     evil = {"origin": "http://evil.example"}
     assert httpx.post(c.url + "/api/estop/clear", headers=evil).status_code == 403
@@ -220,11 +220,11 @@ def test_cross_origin_is_refused(make_console):
                     pass
         async with ws_connect(c.ws_url + "/ws/control", origin=c.url) as ws:
             assert (await recv_json(ws))["type"] == "hello"
-    asyncio.run(run())
+    run_async(run())
 
 
 # -- WebSockets -----------------------------------------------------------------------------
-def test_control_socket_drives_and_disconnect_stops(make_console):
+def test_control_socket_drives_and_disconnect_stops(make_console, run_async):
     c = make_console()
 
     async def run():
@@ -239,10 +239,10 @@ def test_control_socket_drives_and_disconnect_stops(make_console):
             assert c.gate.command()[:2] == (0.05, 0.0)
         wait_for(lambda: c.gate.owner() is None)
         assert c.gate.command()[0] == 0.0
-    asyncio.run(run())
+    run_async(run())
 
 
-def test_second_client_watches_until_take_control(make_console):
+def test_second_client_watches_until_take_control(make_console, run_async):
     c = make_console()
 
     async def run():
@@ -258,10 +258,10 @@ def test_second_client_watches_until_take_control(make_console):
             assert (await recv_json(b)) == {"type": "control", "owner": True, "estop": False}
             await a.send(json.dumps(msg))
             assert (await recv_json(a))["owner"] is False
-    asyncio.run(run())
+    run_async(run())
 
 
-def test_state_socket_streams(make_console):
+def test_state_socket_streams(make_console, run_async):
     c = make_console()
 
     async def run():
@@ -271,4 +271,4 @@ def test_state_socket_streams(make_console):
             rate = 9 / (time.monotonic() - t0)
         assert 5 < rate < 40
         assert msgs[-1]["t"] > msgs[0]["t"] and "V" in msgs[-1] and "control" in msgs[-1]
-    asyncio.run(run())
+    run_async(run())

@@ -367,3 +367,47 @@ def test_tablet_layout_and_touch_drive(make_console, new_page):
     assert_progress(c, q0, 0.02)
     touch("touchEnd", cy)
     assert time_until_stopped(c) < STOP_WITHIN
+
+
+GAMEPAD_STUB = """
+window.__pad = {connected: true, index: 0, id: "stub", mapping: "standard",
+  axes: [0, 0, 0, 0], buttons: Array.from({length: 17}, () => ({pressed: false, value: 0}))};
+navigator.getGamepads = () => [window.__pad];
+"""
+
+
+def test_gamepad_needs_the_dead_man_button(make_console, new_page):
+    c = make_console()
+    page = new_page()
+    page.add_init_script(GAMEPAD_STUB)
+    open_console(page, c)
+    page.evaluate("window.__pad.axes[1] = -1")  # stick full forward, no enable button
+    time.sleep(0.5)
+    assert loop_cmd(c)[0] == [0.0, 0.0]
+    q0 = state(c)["q"]
+    page.evaluate("window.__pad.buttons[4].pressed = true")  # hold LB
+    wait_moving(c)
+    time.sleep(0.5)
+    assert_progress(c, q0, 0.02)
+    assert loop_cmd(c)[0][0] == c.gate.limits.v_t_max
+    page.evaluate("window.__pad.buttons[4].pressed = false")  # let go of the dead-man
+    assert time_until_stopped(c) < STOP_WITHIN
+
+
+def test_heartbeat_is_20_hz_with_increasing_seq(make_console, new_page):
+    c = make_console()
+    page = open_console(new_page(), c)
+    seen: list[int] = []
+    inner = c.gate.handle
+
+    def spy(client, msg):
+        if getattr(msg, "type", "") == "teleop":
+            seen.append(msg.seq)
+        return inner(client, msg)
+
+    c.gate.handle = spy
+    time.sleep(2.0)
+    c.gate.handle = inner
+    assert 30 <= len(seen) <= 50, len(seen)  # 20 Hz, also while idle (zero command)
+    assert all(b > a for a, b in zip(seen, seen[1:], strict=False))
+    assert page.evaluate("snakeConsole.errors") == 0

@@ -90,7 +90,7 @@ def _valid_for(key: str, v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and abs(v) <= 0.5
 
 
-def test_fuzz_control_socket(make_console):
+def test_fuzz_control_socket(make_console, run_async):
     c = make_console()
     rng = random.Random(20261214)
 
@@ -120,6 +120,6 @@ def test_fuzz_control_socket(make_console):
             assert json.loads(await ws.recv())["type"] == "pong"
         return answered
 
-    assert asyncio.run(run()) == N_MESSAGES
+    assert run_async(run()) == N_MESSAGES
     assert httpx.get(c.url + "/api/state").status_code == 200  # the server stayed up
     assert c.server.thread.is_alive()

@@ -108,7 +108,7 @@ def test_map_is_resent_only_when_its_version_changes(server):
 
 
 @pytest.mark.parametrize("process", [True, False])
-def test_scene_runner_and_proxy(make_console, process):
+def test_scene_runner_and_proxy(make_console, process, run_async):
     c = make_console(scene=True, scene_process=process)
     u = c.url
     deadline = time.monotonic() + 20
@@ -129,13 +129,13 @@ def test_scene_runner_and_proxy(make_console, process):
             assert w.subprotocol == f"viser-v{viser.__version__}"
             frame = await asyncio.wait_for(w.recv(), 10)
             assert isinstance(frame, bytes) and frame
-    asyncio.run(ws())
+    run_async(ws())
     port = c.app.state.console.viser_port()
     assert port and port != c.server.port
     httpx.post(u + "/api/reset")  # clears the trails without error
 
 
-def test_viser_proxy_is_guarded_by_the_token(make_console):
+def test_viser_proxy_is_guarded_by_the_token(make_console, run_async):
     token = "scene-token-0123456789"
     c = make_console(host="0.0.0.0", token=token, scene=True)
     assert httpx.get(c.url + "/viser/").status_code == 401
@@ -148,4 +148,4 @@ def test_viser_proxy_is_guarded_by_the_token(make_console):
         async with websockets.connect(c.ws_url + f"/viser?token={token}",
                                       subprotocols=[f"viser-v{viser.__version__}"]) as w:
             assert await asyncio.wait_for(w.recv(), 10)
-    asyncio.run(ws())
+    run_async(ws())
