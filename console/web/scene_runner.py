@@ -13,6 +13,8 @@ Both offer ``start()``, ``stop()``, ``port()``, ``status()`` and ``clear_trails(
 
 from __future__ import annotations
 
+import contextlib
+import io
 import logging
 import multiprocessing as mp
 import signal
@@ -51,7 +53,8 @@ class ThreadScene:
         from .scene import SceneUpdater, SnakeScene
 
         snapshot, robot, host, port, rate_hz, trail_length = self._args
-        self.viser = viser.ViserServer(host=host, port=port, verbose=False)
+        with contextlib.redirect_stdout(io.StringIO()):  # viser's banner names its raw port
+            self.viser = viser.ViserServer(host=host, port=port, verbose=False)
         self.scene = SnakeScene(self.viser, robot, trail_length)
         self.updater = SceneUpdater(self.scene, snapshot, rate_hz)
         self.updater.start()
@@ -91,7 +94,8 @@ def _child_main(conn: Any, robot: RobotParams, host: str, port: int, trail_lengt
 
     from .scene import SnakeScene
 
-    server = viser.ViserServer(host=host, port=port, verbose=False)
+    with contextlib.redirect_stdout(io.StringIO()):  # viser's banner names its raw port
+        server = viser.ViserServer(host=host, port=port, verbose=False)
     scene = SnakeScene(server, robot, trail_length)
     conn.send({"type": "ready", "port": int(server.get_port())})
     frames = errors = 0
@@ -138,10 +142,8 @@ def _child_main(conn: Any, robot: RobotParams, host: str, port: int, trail_lengt
     except (EOFError, OSError, KeyboardInterrupt):
         pass
     finally:
-        try:
+        with contextlib.suppress(Exception), contextlib.redirect_stdout(io.StringIO()):
             server.stop()
-        except Exception:
-            pass
 
 
 class ProcessScene:
