@@ -297,6 +297,8 @@ class RunningConsole:
     settings: ConsoleSettings
     app: Any
     server: ConsoleServer
+    backend: str = "standin"
+    """Which loop: "standin" or "real" (console.loop.ControlLoop on the simulator)."""
 
     @property
     def url(self) -> str:
@@ -332,7 +334,8 @@ def make_console(tmp_path: Path) -> Iterator[Callable[..., RunningConsole]]:
         app = create_app(handle.loop, gate, settings, on_startup=handle.on_startup,
                          on_shutdown=handle.on_shutdown)
         server = ConsoleServer(app, settings).start()
-        rc = RunningConsole(handle.loop, gate, settings, app, server)
+        rc = RunningConsole(handle.loop, gate, settings, app, server,
+                            backend="real" if LOOP_FACTORY is make_real_loop else "standin")
         running.append(rc)
         return rc
 

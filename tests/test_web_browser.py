@@ -134,9 +134,10 @@ def test_page_loads_with_scene_and_screenshot(make_console, new_page):
     assert progress(c, q0) > 0.01
     time.sleep(1.5)
     ARTIFACTS.mkdir(exist_ok=True)
-    (ROOT / "docs" / "img").mkdir(parents=True, exist_ok=True)
     page.screenshot(path=str(ARTIFACTS / "console.png"))
-    page.screenshot(path=str(ROOT / "docs" / "img" / "console.png"))
+    if c.backend == "real":  # the README's picture shows the real loop, not the stand-in
+        (ROOT / "docs" / "img").mkdir(parents=True, exist_ok=True)
+        page.screenshot(path=str(ROOT / "docs" / "img" / "console.png"))
     assert not errors, errors
 
 
