@@ -68,7 +68,8 @@ class ControlLoop:
                  command_source: CommandSource, pose_source, perception: Perception,
                  rate: float = 100.0, recordings_dir: str | Path = "recordings",
                  meta: dict | None = None, reset_hook: Callable[[], np.ndarray] | None = None,
-                 w0: np.ndarray | None = None, scheduler: AheadScheduler | None = None):
+                 w0: np.ndarray | None = None, scheduler: AheadScheduler | None = None,
+                 events_source: Callable[[], list[dict]] | None = None):
         self.backend, self.robot = backend, robot
         self.controller = Controller(robot, params)
         self.command_source, self.pose, self.perception = command_source, pose_source, perception
@@ -78,6 +79,8 @@ class ControlLoop:
         self.reset_hook = reset_hook
         self.scheduler = scheduler
         """None: select inline at t_k (simulated clock); else ahead in a worker process."""
+        self.events_source = events_source
+        """Operator events from the teleop gate (take control, E-stop, ...) for /snake/events."""
         self.recorder: Recorder | None = None
         self.stats = PeriodStats()
         self.events: list[dict] = []
@@ -337,6 +340,10 @@ class ControlLoop:
         self._actions.put(dict(action))
 
     def _apply_actions(self) -> None:
+        if self.events_source is not None:
+            for ev in self.events_source():
+                self._event("operator", action=ev.get("type"),
+                            **{k: v for k, v in ev.items() if k not in ("type", "t")})
         while True:
             try:
                 a = self._actions.get_nowait()

@@ -109,9 +109,10 @@ def build_sim_session(field: str | Field = "A", case: int | str = 1, pose: str =
             pilot._next = -np.inf
         return backend.field.head.copy()
 
+    drain = getattr(getattr(command_source, "__self__", None), "drain_events", None)
     loop = ControlLoop(backend, robot, params, source, pose_source, perception, rate=rate,
                        recordings_dir=recordings_dir, meta={"field": fld.raw}, reset_hook=reset_hook,
-                       w0=fld.head)
+                       w0=fld.head, events_source=None if pilot is not None else drain)
     return SimSession(loop=loop, backend=backend, field=fld, autopilot=pilot)
 
 

@@ -165,7 +165,10 @@ class MapObstacles:
         if self.slam is None:
             return None
         level = self.slam.map.levels[0]
-        return {"version": self.slam.n_map_updates, "origin": level.origin_world.tolist(),
+        # ROS OccupancyGrid convention: image[r, c] is the cell whose lower-left corner is
+        # origin + (c, r)·resolution (the grid's own origin_world is the center of cell 0, 0).
+        corner = level.origin_world - level.resolution / 2
+        return {"version": self.slam.n_map_updates, "origin": corner.tolist(),
                 "resolution": level.resolution, "image": (level.prob * 255).astype(np.uint8)}
 
     def slam_status(self) -> dict | None:

@@ -154,3 +154,15 @@ def test_operator_actions_apply_at_the_next_tick():
     np.testing.assert_allclose(s.backend.q_true[:3], s.field.head, atol=1e-9)
     snap = s.loop.snapshot()
     assert snap["case"] == "oracle" and snap["mode_set"] == "full" and len(snap["q"]) == 11
+
+
+def test_operator_events_from_the_teleop_gate_are_recorded(tmp_path):
+    from console.teleop import TeleopGate
+    gate = TeleopGate()
+    s = build_sim_session("A", case=1, pose="truth", autopilot=False, command_source=gate.command)
+    path = s.loop.start_recording(tmp_path / "ev.mcap")
+    gate.estop("test")
+    run(s.loop, 0.2)
+    events = [m for topic, m in read_messages(path) if topic == "/snake/events"]
+    assert any(e.get("type") == "operator" and e.get("action") == "estop" for e in events), events
+    assert s.loop.last.status is Status.E_STOP

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import io
 import math
+import os
 import time
 from pathlib import Path
 
@@ -135,8 +136,7 @@ def test_page_loads_with_scene_and_screenshot(make_console, new_page):
     time.sleep(1.5)
     ARTIFACTS.mkdir(exist_ok=True)
     page.screenshot(path=str(ARTIFACTS / "console.png"))
-    if c.backend == "real":  # the README's picture shows the real loop, not the stand-in
-        (ROOT / "docs" / "img").mkdir(parents=True, exist_ok=True)
+    if os.environ.get("SNAKE_UPDATE_DOCS"):  # refresh the README's picture on request
         page.screenshot(path=str(ROOT / "docs" / "img" / "console.png"))
     assert not errors, errors
 

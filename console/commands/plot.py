@@ -119,8 +119,7 @@ def main(args: argparse.Namespace) -> int:
         x0, y0 = m["origin"]
         res = m["resolution"]
         ax.imshow(255 - img, cmap="gray", origin="lower", vmin=0, vmax=255,
-                  extent=[x0 - res / 2, x0 + (img.shape[1] - 0.5) * res,
-                          y0 - res / 2, y0 + (img.shape[0] - 0.5) * res])
+                  extent=[x0, x0 + img.shape[1] * res, y0, y0 + img.shape[0] * res])
     _draw_field(ax, meta.get("field"))
     obstacles = data.get("/snake/obstacles") or []
     if obstacles:
