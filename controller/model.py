@@ -161,7 +161,12 @@ def head_velocity_from_joints(A: np.ndarray, B: np.ndarray, grounded: np.ndarray
     A, B : rows of all wheeled links from :func:`constraint_rows` (one configuration)
     grounded : (n−1,) bool mask; u : (n−1,) yaw joint velocities (rad/s)
     """
-    Ag, rhs = A[grounded], (B @ u)[grounded]
-    w_dot, *_ = np.linalg.lstsq(Ag, rhs, rcond=None)
-    slip = np.where(grounded, A @ w_dot - B @ u, 0.0)
+    Bu = B @ u
+    Ag = A[grounded]
+    M = Ag.T @ Ag
+    if len(Ag) >= 3 and np.linalg.det(M) > 1e-12:  # full column rank: the normal equations
+        w_dot = np.linalg.solve(M, Ag.T @ Bu[grounded])
+    else:  # rank-deficient (straight body, < 3 grounded links): the minimum-norm solution
+        w_dot = np.linalg.lstsq(Ag, Bu[grounded], rcond=None)[0] if len(Ag) else np.zeros(3)
+    slip = np.where(grounded, A @ w_dot - Bu, 0.0)
     return w_dot, slip

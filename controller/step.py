@@ -25,8 +25,9 @@ from .robot import RobotParams
 from .selection import Selection, select_mode
 from .status import Status
 
-DISPLAY_RANGE = 2.0
-"""Radius (m) of the nearest-obstacle search used for the displayed d_i (V_o needs only d_0)."""
+DISPLAY_RANGE = 1.0
+"""Radius (m) of the nearest-obstacle search for the displayed d_i (V_o needs only d_0): the
+link sensors reach 1 m, and beyond that a distance says little to the operator."""
 
 
 @dataclass
