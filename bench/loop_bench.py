@@ -1,11 +1,13 @@
 """The live 100 Hz loop with the console and one headless browser attached (DESIGN §11).
 
-The simulator runs field A on the wall clock (case 3, SLAM on, reduced modes, selection
-ahead of t_k in a worker process), the FastAPI/viser console serves it, and Debian's Chromium
-(Playwright, ``executable_path=/usr/bin/chromium``) keeps the page open and drives forward
-with the heartbeat the page sends. Reported: the period error |Δt − 10 ms| of the loop's
-ticks (p50, p99), missed ticks and late mode switches. The baseline is the same loop with
-the mode selection inline in the tick (``loop_inline_p99_ms``).
+The simulator runs field A on the wall clock (case 3, SLAM in its worker, reduced modes,
+selection ahead of t_k in a worker process), the FastAPI/viser console serves it, and
+Debian's Chromium (Playwright, ``executable_path=/usr/bin/chromium``) keeps the page open and
+drives forward (the W key) with the heartbeat the page sends. Reported: the period error
+|Δt − 10 ms| of the loop's ticks (p50, p99), missed ticks, late mode switches, the tick's own
+duration. The fast path runs the loop in its own process (:class:`console.loop_process.
+LoopProcess`, as ``snake-console demo`` does); the baseline runs it in the web server's
+process (``loop_same_process_p99_ms``).
 """
 
 from __future__ import annotations
@@ -18,8 +20,10 @@ CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic"
                  "--disable-component-update", "--disable-sync"]
 
 
-def measure(seconds: float, ahead: bool, browser: bool = True) -> dict:
+def measure(seconds: float, ahead: bool = True, browser: bool = True, browser_nice: int = 0,
+            scene: bool = True, separate: bool = True) -> dict:
     from console.live import LoopThread
+    from console.loop_process import LoopProcess
     from console.scheduler import AheadScheduler
     from console.session import build_sim_session
     from console.teleop import TeleopGate
@@ -27,48 +31,75 @@ def measure(seconds: float, ahead: bool, browser: bool = True) -> dict:
     from hardware.backend import WallClock
 
     gate = TeleopGate()
-    s = build_sim_session("A", case=3, pose="slam", autopilot=False, command_source=gate.command,
-                          clock=WallClock(), recordings_dir="/tmp/snake-bench-recordings")
-    if ahead:
-        s.loop.scheduler = AheadScheduler()
-    runner = LoopThread(s.loop)
-    settings = ConsoleSettings(port=0, scene=True)
-    app = create_app(s.loop, gate, settings, on_startup=[runner.start], on_shutdown=[runner.stop])
+    if separate:  # the loop in its own process, as `snake-console demo` runs it
+        loop = LoopProcess(gate, field="A", case=3, pose="slam",
+                           recordings_dir="/tmp/snake-bench-recordings").start()
+        stop_hooks = [loop.stop]
+    else:
+        s = build_sim_session("A", case=3, pose="slam", autopilot=False,
+                              command_source=gate.command, clock=WallClock(),
+                              recordings_dir="/tmp/snake-bench-recordings")
+        if ahead:
+            s.loop.scheduler = AheadScheduler()
+        loop, runner = s.loop, LoopThread(s.loop)
+        runner.start()
+        stop_hooks = [runner.stop]
+    settings = ConsoleSettings(port=0, scene=scene)
+    app = create_app(loop, gate, settings, on_shutdown=stop_hooks)
     server = ConsoleServer(app, settings).start()
     try:
+        x0 = _wait_snapshot(loop)["q_true"][0]
         if browser:
             from playwright.sync_api import sync_playwright
             with sync_playwright() as pw:
                 b = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+                if browser_nice:
+                    _renice_children(browser_nice)
                 page = b.new_page(viewport={"width": 1280, "height": 800})
                 page.goto(server.url + "/")
-                page.wait_for_timeout(2000)  # page, viser and sockets up
-                s.loop.stats.__init__()  # measure from here on
+                page.wait_for_timeout(2000)  # page scripts, sockets and viser up
                 page.keyboard.down("w")  # drive forward while measuring
                 page.wait_for_timeout(int(seconds * 1000))
                 page.keyboard.up("w")
-                stats = s.loop.stats.summary(s.loop.tick_count)
+                snap = loop.snapshot()
                 b.close()
         else:
-            time.sleep(2.0)
-            s.loop.stats.__init__()
             time.sleep(seconds)
-            stats = s.loop.stats.summary(s.loop.tick_count)
-        late = 0 if s.loop.scheduler is None else s.loop.scheduler.late
-        moved = float(abs(s.backend.q_true[0] - s.field.head[0]))
+            snap = loop.snapshot()
     finally:
         server.stop()
-    return {**stats, "late_switches": late, "moved_m": round(moved, 3)}
+    stats = snap["loop"]  # the loop's own accounting over its last 2000 ticks (20 s)
+    return {**stats, "moved_m": round(float(snap["q_true"][0] - x0), 3)}
+
+
+def _wait_snapshot(loop, timeout: float = 30.0) -> dict:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        snap = loop.snapshot()
+        if snap:
+            return snap
+        time.sleep(0.05)
+    raise RuntimeError("the control loop produced no tick")
+
+
+def _renice_children(nice: int) -> None:
+    """Lower the priority of the browser's processes (children of this process, and theirs)."""
+    import subprocess
+    subprocess.run(["sh", "-c", f"for p in $(pgrep -f /usr/lib/chromium); do renice -n {nice} -p $p; done"],
+                   capture_output=True, check=False)
 
 
 def bench_loop(quick: bool = False) -> dict:
-    seconds = 10.0 if quick else 30.0
-    fast = measure(seconds, ahead=True)
-    base = measure(seconds / 2, ahead=False)
+    """The loop in its own process (as the demo runs it) and, as the baseline, in the web
+    server's process; 25 s each (the loop's statistics window is its last 20 s)."""
+    seconds = 21.0 if quick else 25.0
+    fast = measure(seconds, separate=True)
+    base = measure(seconds, separate=False)
     return {"loop_p50_ms": fast["p50_ms"], "loop_p99_ms": fast["p99_ms"],
             "loop_missed_ticks": fast["missed"], "loop_late_switches": fast["late_switches"],
-            "loop_rate_hz": fast["rate_hz"], "loop_browser_drove_m": fast["moved_m"],
-            "loop_inline_p50_ms": base["p50_ms"], "loop_inline_p99_ms": base["p99_ms"]}
+            "loop_rate_hz": fast["rate_hz"], "loop_tick_p99_ms": fast["tick_p99_ms"],
+            "loop_browser_drove_m": fast["moved_m"],
+            "loop_same_process_p50_ms": base["p50_ms"], "loop_same_process_p99_ms": base["p99_ms"]}
 
 
 if __name__ == "__main__":

@@ -6,6 +6,8 @@ teleop gate, so a slow browser or a big JSON reply never delays a tick (DESIGN Â
 from __future__ import annotations
 
 import asyncio
+import gc
+import os
 import sys
 import threading
 from typing import Any
@@ -16,18 +18,36 @@ SWITCH_INTERVAL = 5e-4
 """Interpreter thread switch interval (s) while the live loop runs."""
 
 
+RT_PRIORITY = 50
+"""SCHED_FIFO priority of the control-loop thread when the OS allows it (root or CAP_SYS_NICE)."""
+
+
+def _realtime_priority() -> str:
+    """Give the calling thread real-time (SCHED_FIFO) priority, as robot control loops run;
+    without the permission the loop runs at normal priority and says so."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(RT_PRIORITY))  # 0: this thread
+        return f"SCHED_FIFO {RT_PRIORITY}"
+    except (AttributeError, PermissionError, OSError) as exc:
+        return f"normal priority ({exc.__class__.__name__}: no real-time scheduling)"
+
+
 class LoopThread:
     """Runs ``ControlLoop.run()`` in a daemon thread with its own asyncio loop."""
 
     def __init__(self, loop: ControlLoop, duration: float | None = None):
         self.loop, self.duration = loop, duration
         self.error: BaseException | None = None
+        self.realtime = ""
+        """The scheduling the loop thread got (real-time FIFO, or why not)."""
         self._thread = threading.Thread(target=self._main, name="control-loop", daemon=True)
 
     def _main(self) -> None:
         # Other threads (web server, viser) hand the GIL over at this interval: the default
         # 5 ms would show up directly in the loop's period error.
         sys.setswitchinterval(SWITCH_INTERVAL)
+        self.realtime = _realtime_priority()
+        gc.freeze()  # what exists now never moves: full collections scan only new objects
         try:
             asyncio.run(self.loop.run(duration=self.duration))
         except BaseException as exc:  # reported to the console; the robot was stopped by run()

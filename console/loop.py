@@ -119,6 +119,8 @@ class ControlLoop:
         steps = (self.backend.stop, self.backend.deactivate, self.stop_recording)
         if self.backend.state.value != "active":
             steps = steps[1:] if self.backend.state.value == "error" else steps[2:]
+        if hasattr(self.pose, "close"):  # a pose source with a worker process
+            steps = (*steps, self.pose.close)
         for step in steps:
             try:
                 step()
@@ -149,8 +151,10 @@ class ControlLoop:
                     continue
                 next_deadline += self.dt
                 await _wait_until(next_deadline)
-                self.stats.add(time.monotonic(), self.dt)
+                start = time.monotonic()
+                self.stats.add(start, self.dt)
                 self.tick()
+                self.stats.add_duration(time.monotonic() - start)
                 if time.monotonic() > next_deadline + self.dt:  # fell a whole period behind
                     self.stats.missed += 1
                     next_deadline = time.monotonic()
@@ -339,11 +343,15 @@ class ControlLoop:
             raise ValueError(f"unknown action '{kind}'")
         self._actions.put(dict(action))
 
+    def log_operator_events(self, events: list[dict]) -> None:
+        """Record operator events from the teleop gate (take control, E-stop, ...)."""
+        for ev in events:
+            self._event("operator", action=ev.get("type"),
+                        **{k: v for k, v in ev.items() if k not in ("type", "t")})
+
     def _apply_actions(self) -> None:
         if self.events_source is not None:
-            for ev in self.events_source():
-                self._event("operator", action=ev.get("type"),
-                            **{k: v for k, v in ev.items() if k not in ("type", "t")})
+            self.log_operator_events(self.events_source())
         while True:
             try:
                 a = self._actions.get_nowait()

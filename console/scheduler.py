@@ -12,6 +12,7 @@ Headless runs against a simulated clock do not need it: the clock waits for the 
 
 from __future__ import annotations
 
+import multiprocessing as mp
 import time
 from concurrent.futures import Future, ProcessPoolExecutor
 
@@ -40,10 +41,10 @@ class AheadScheduler:
 
     Parameters
     ----------
-    lead : minimum head start (s); it grows to 1.5× the longest selection seen plus 20 ms
+    lead : minimum head start (s); it follows 2× the last selection's duration plus 50 ms
     """
 
-    def __init__(self, lead: float = 0.06):
+    def __init__(self, lead: float = 0.1):
         self.min_lead = lead
         self.lead = lead
         self._pool: ProcessPoolExecutor | None = None
@@ -57,7 +58,8 @@ class AheadScheduler:
 
     def _executor(self) -> ProcessPoolExecutor:
         if self._pool is None:
-            self._pool = ProcessPoolExecutor(max_workers=1)
+            # spawn: a clean interpreter, nothing inherited from the web server's threads
+            self._pool = ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn"))
             self._pool.submit(_warm_up)  # import and fork now, not at the first t_k
         return self._pool
 
@@ -93,7 +95,7 @@ class AheadScheduler:
             self._future = None
             self.jobs += 1
             self.last_duration = duration
-            self.lead = max(self.min_lead, 1.5 * duration + 0.02)
+            self.lead = max(self.min_lead, 2.0 * duration + 0.05)
             if t > self._job_tk + 0.011:
                 self.late += 1
             return sel, False

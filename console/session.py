@@ -14,7 +14,7 @@ import numpy as np
 from controller.params import ControllerParams
 from controller.robot import RobotParams
 from controller.status import Status
-from hardware.backend import Clock, SimClock
+from hardware.backend import Clock, SimClock, WallClock
 from hardware.sim.autopilot import PurePursuit
 from hardware.sim.field import Field, load_field
 from hardware.sim.simulator import SimBackend
@@ -56,15 +56,20 @@ class SimSession:
     autopilot: AutopilotSource | None
 
 
-def make_pose(name: str, robot: RobotParams, field: Field):
+def make_pose(name: str, robot: RobotParams, field: Field, live: bool = False):
+    """The pose source by name; ``live`` puts the SLAM in a worker process (wall clock)."""
     if name == "truth":
         return TruthPose()
     if name == "odometry":
         return OdometryPose(field.head)
     if name == "slam":
-        from .slam_pose import SlamPose
         b = field.bounds
-        return SlamPose(robot, field.head, center=np.array([(b[0] + b[2]) / 2, (b[1] + b[3]) / 2]))
+        center = np.array([(b[0] + b[2]) / 2, (b[1] + b[3]) / 2])
+        if live:
+            from .slam_worker import SlamWorkerPose
+            return SlamWorkerPose(robot, field.head, center=center)
+        from .slam_pose import SlamPose
+        return SlamPose(robot, field.head, center=center)
     raise ValueError(f"pose source must be one of {', '.join(POSE_SOURCES)}, got '{name}'")
 
 
@@ -89,7 +94,7 @@ def build_sim_session(field: str | Field = "A", case: int | str = 1, pose: str =
     params = (params or ControllerParams()).validate()
     fld = field if isinstance(field, Field) else load_field(field)
     backend = SimBackend(fld, robot, seed=seed, clock=clock or SimClock())
-    pose_source = make_pose(pose, robot, fld)
+    pose_source = make_pose(pose, robot, fld, live=isinstance(clock, WallClock))
     map_source = getattr(pose_source, "map_obstacles", None)
     if map_source is None and case in (2, 3):  # a map built at the poses of another source
         from .slam_pose import MapObstacles

@@ -65,6 +65,32 @@ def _to_scan(s) -> LaserScan:
                      range_max=s.range_max, timestamp=s.t)
 
 
+def occupied_near(slam: SlamProcessor, center: np.ndarray, radius: float) -> np.ndarray:
+    """Centers (K, 2) (m, map frame) of the finest-level cells with occupancy above
+    :data:`OCCUPIED` within ``radius`` (m) of ``center``."""
+    level = slam.map.levels[0]
+    res = level.resolution
+    lo = np.floor((center - radius - level.origin_world) / res).astype(int)
+    hi = np.ceil((center + radius - level.origin_world) / res).astype(int) + 1
+    lo, hi = np.clip(lo, 0, level.size), np.clip(hi, 0, level.size)
+    window = level.prob[lo[1]:hi[1], lo[0]:hi[0]]  # the grid is indexed [y, x]
+    rows, cols = np.nonzero(window > OCCUPIED)
+    if len(rows) == 0:
+        return np.zeros((0, 2))
+    pts = level.cell_to_world(np.stack([cols + lo[0], rows + lo[1]], axis=1).astype(float))
+    return pts[np.linalg.norm(pts - center, axis=1) <= radius]
+
+
+def map_image(slam: SlamProcessor) -> dict:
+    """The finest level as an 8-bit occupancy image (probability × 255), ROS OccupancyGrid
+    convention: image[r, c] is the cell whose lower-left corner is origin + (c, r)·resolution
+    (the grid's own origin_world is the center of cell (0, 0))."""
+    level = slam.map.levels[0]
+    corner = level.origin_world - level.resolution / 2
+    return {"version": slam.n_map_updates, "origin": corner.tolist(),
+            "resolution": level.resolution, "image": (level.prob * 255).astype(np.uint8)}
+
+
 class SlamPose:
     """Pose source ``slam``: w_SLAM from the head laser (see the module docstring)."""
 
@@ -148,28 +174,11 @@ class MapObstacles:
         return self._out
 
     def _cells_near(self, center: np.ndarray) -> ObstacleSet:
-        level = self.slam.map.levels[0]
-        res = level.resolution
-        lo = np.floor((center - self.radius - level.origin_world) / res).astype(int)
-        hi = np.ceil((center + self.radius - level.origin_world) / res).astype(int) + 1
-        lo, hi = np.clip(lo, 0, level.size), np.clip(hi, 0, level.size)
-        window = level.prob[lo[1]:hi[1], lo[0]:hi[0]]  # the grid is indexed [y, x]
-        rows, cols = np.nonzero(window > OCCUPIED)
-        cells = np.stack([cols + lo[0], rows + lo[1]], axis=1).astype(float)
-        pts = level.cell_to_world(cells) if len(cells) else np.zeros((0, 2))
-        keep = np.linalg.norm(pts - center, axis=1) <= self.radius
-        pts = pts[keep]
+        pts = occupied_near(self.slam, center, self.radius)
         return ObstacleSet(pts, np.full(len(pts), SOURCE_MAP, dtype=np.uint8))
 
     def map_snapshot(self) -> dict | None:
-        if self.slam is None:
-            return None
-        level = self.slam.map.levels[0]
-        # ROS OccupancyGrid convention: image[r, c] is the cell whose lower-left corner is
-        # origin + (c, r)·resolution (the grid's own origin_world is the center of cell 0, 0).
-        corner = level.origin_world - level.resolution / 2
-        return {"version": self.slam.n_map_updates, "origin": corner.tolist(),
-                "resolution": level.resolution, "image": (level.prob * 255).astype(np.uint8)}
+        return None if self.slam is None else map_image(self.slam)
 
     def slam_status(self) -> dict | None:
         if self.slam is None:

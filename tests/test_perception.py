@@ -79,3 +79,26 @@ def test_case_3_is_the_union_of_sensor_and_map_points_and_slam_tracks_the_pose()
     s.loop.start()  # run() ended with the backend deactivated
     s.loop.tick()
     assert set(s.loop.last.obstacles.sources) == {SOURCE_SENSOR}
+
+
+def test_live_slam_in_its_worker_process_tracks_the_pose_and_feeds_the_map():
+    import time
+
+    from console.live import LoopThread
+    from controller.status import Status
+    from hardware.backend import WallClock
+    s = build_sim_session("A", case=3, pose="slam", autopilot=False, clock=WallClock(),
+                          command_source=lambda now: (0.05, 0.0, Status.OK))
+    assert type(s.loop.pose).__name__ == "SlamWorkerPose"
+    runner = LoopThread(s.loop).start()
+    try:
+        time.sleep(4.0)
+        snap = s.loop.snapshot()
+    finally:
+        runner.stop()
+    q, q_true = np.array(snap["q"]), np.array(snap["q_true"])
+    assert q_true[0] > 0.1  # it drove
+    assert np.linalg.norm(q[:2] - q_true[:2]) < 0.05
+    assert SOURCE_MAP in set(snap["obstacle_sources"]) and snap["slam"]["scans"] > 50
+    assert snap["map"] is not None and snap["map"]["image"].shape == (512, 512)
+    assert not s.loop.pose._proc.is_alive()  # closed with the loop

@@ -28,26 +28,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     from controller.params import ControllerParams
     from controller.robot import load_robot
-    from hardware.backend import WallClock
 
-    from ..live import console_app
-    from ..scheduler import AheadScheduler
-    from ..session import build_sim_session
+    from ..loop_process import LoopProcess
     from ..teleop import TeleopGate
-    from ..web import ConsoleSettings
+    from ..web import ConsoleSettings, create_app
     from ..web.server import serve
 
-    robot = load_robot(args.config)
-    gate = TeleopGate()
-    session = build_sim_session(args.field, case=args.case, pose=args.pose, seed=args.seed,
-                                robot=robot, params=ControllerParams(mode_set=args.modes),
-                                autopilot=False, command_source=gate.command, clock=WallClock(),
-                                recordings_dir=args.recordings)
-    session.loop.scheduler = AheadScheduler()
-    if args.record:
-        session.loop.start_recording(args.record)
     settings = ConsoleSettings(host=args.host, port=args.port, token=args.token,
                                scene=not args.no_scene).with_token()
-    app, _ = console_app(session.loop, gate, settings)
-    serve(app, settings)
+    gate = TeleopGate()
+    # The loop (simulator, controller, SLAM, recorder) runs in a process of its own, so the
+    # web server never shares an interpreter lock with it (see console/loop_process.py).
+    loop = LoopProcess(gate, field=args.field, case=args.case, pose=args.pose, seed=args.seed,
+                       robot=load_robot(args.config), params=ControllerParams(mode_set=args.modes),
+                       recordings_dir=args.recordings, record=args.record).start()
+    try:
+        serve(create_app(loop, gate, settings, on_shutdown=[loop.stop]), settings)
+    finally:
+        loop.stop()
     return 0

@@ -9,7 +9,8 @@ the wheels slip sideways and the residual n_i·ṗ_i (m/s) is reported in
 :attr:`GroundTruth.slip` and :meth:`health` — never hidden. With fewer than three grounded
 links (or a straight body) ẇ is the minimum-norm solution. Integration is the explicit
 midpoint rule (RK2) on internal substeps (``substep``, default 10 ms) independent of the
-control rate. Substeps also end at every read/write; a sensor instant inside a substep is
+control rate. Substeps also end at every read and at a write that comes more than
+``WRITE_SLACK`` after the last integration; a sensor instant inside a substep is
 sampled at the interpolated state (not split), so a 100 Hz loop costs one step per tick.
 Over 20 s of driving, 10 ms RK2 differs from 1 ms RK2 by about 2 µm; each step costs two
 evaluations of eq. 1 (~40 µs). The joint velocities are piecewise constant
@@ -60,6 +61,9 @@ from .truth import link_clearance
 
 ENCODER_RESOLUTION = 2 * np.pi / 4096
 """Dynamixel X position resolution (rad/tick): readings are quantised to it."""
+
+WRITE_SLACK = 2e-3
+"""Seconds since the last integration below which a write does not integrate first."""
 
 SLIP_WARN = 1e-3
 """Side slip (m/s) above which :meth:`SimBackend.health` reports the wheels slipping."""
@@ -191,7 +195,11 @@ class SimBackend(Backend):
         self._u[:] = 0.0
 
     def _on_write(self, u: np.ndarray, psi_ref: np.ndarray) -> None:
-        self.step_to(self.clock.now())
+        # The previous command holds until now. On a wall clock only a little time has passed
+        # since the read of the same tick; integrating that sliver would cost a whole RK2 step,
+        # so it is folded into the next step (the command then starts ≤ WRITE_SLACK early).
+        if self.clock.now() - self._t > WRITE_SLACK:
+            self.step_to(self.clock.now())
         self._u, self._psi_ref = u.copy(), psi_ref.copy()
 
     def _on_stop(self) -> None:

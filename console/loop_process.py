@@ -1,0 +1,165 @@
+"""The live control loop in a process of its own, behind the same seam as :class:`ControlLoop`.
+
+In one process the web server's threads (uvicorn, the viser proxy, JSON for the charts)
+share the interpreter lock with the control loop, and every millisecond they hold it shows
+up in the loop's period error. :class:`LoopProcess` runs the simulator, the loop (a real-time
+thread there) and the recorder in a child process; the web server gets ``snapshot()``,
+``post()``, ``robot`` and ``recordings_dir`` through a pipe, and the operator's command through
+shared memory that a feeder thread refreshes every :data:`FEED_PERIOD` from the teleop gate.
+The child treats a command older than the gate's own timeout as stale, so a stalled or dead
+web process stops the robot.
+"""
+
+from __future__ import annotations
+
+import atexit
+import multiprocessing as mp
+import threading
+import time
+from typing import Any
+
+from controller.robot import robot_from_dict
+from controller.status import Status
+
+FEED_PERIOD = 0.005
+"""Seconds between command updates written to shared memory."""
+STALE = 0.25
+"""A shared command older than this (s) is stale in the child (DESIGN §10)."""
+_STATUS = list(Status)
+
+
+def _shared_source(arr):
+    def source(now: float) -> tuple[float, float, Status]:
+        with arr.get_lock():
+            v_t, v_r, code, stamp = arr[:]
+        if time.monotonic() - stamp > STALE:
+            return 0.0, 0.0, Status.STALE_COMMAND
+        return v_t, v_r, _STATUS[int(code)]
+    return source
+
+
+def _child(conn, arr, kwargs: dict) -> None:
+    from hardware.backend import WallClock
+
+    from .live import LoopThread
+    from .scheduler import AheadScheduler
+    from .session import build_sim_session
+
+    record = kwargs.pop("record", None)
+    session = build_sim_session(**kwargs, autopilot=False, command_source=_shared_source(arr),
+                                clock=WallClock())
+    loop = session.loop
+    loop.scheduler = AheadScheduler()
+    if record:
+        loop.start_recording(record)
+    runner = LoopThread(loop).start()
+    conn.send(("ready", loop.robot.to_dict(), str(loop.recordings_dir)))
+    while True:
+        try:
+            msg = conn.recv()
+        except EOFError:  # the web process is gone: stop the robot
+            break
+        kind = msg[0]
+        if kind == "snapshot":  # the map image only when the web side does not have it yet
+            snap = loop.snapshot()
+            m = snap.get("map")
+            if m is not None and m.get("version") == msg[1]:
+                snap["map"] = "unchanged"
+            conn.send(snap)
+        elif kind == "post":
+            try:
+                loop.post(msg[1])
+                conn.send((True, None))
+            except Exception as exc:  # ValueError/ConfigError: the reason goes back
+                conn.send((False, f"{exc}"))
+        elif kind == "events":
+            loop.log_operator_events(msg[1])
+            conn.send(True)
+        elif kind == "stop":
+            break
+    runner.stop()
+    try:
+        conn.send("stopped")
+    except (BrokenPipeError, OSError):
+        pass
+
+
+class LoopProcess:
+    """A simulated control loop in a child process (see the module docstring).
+
+    ``kwargs`` go to :func:`console.session.build_sim_session` (field, case, pose, seed, robot,
+    params, recordings_dir) plus ``record`` (a path to record from the start).
+    """
+
+    def __init__(self, gate, **kwargs: Any):
+        ctx = mp.get_context("spawn")
+        self.gate = gate
+        self._arr = ctx.Array("d", [0.0, 0.0, float(_STATUS.index(Status.IDLE)), 0.0])
+        self._conn, child = ctx.Pipe()
+        self._lock = threading.Lock()
+        # Not a daemon: it has workers of its own (SLAM, mode selection). If this process dies
+        # the pipe closes and the child stops the robot and exits.
+        self._proc = ctx.Process(target=_child, args=(child, self._arr, kwargs), name="control-loop")
+        self._stop = threading.Event()
+        self._map, self._map_version = None, None
+        self._closed = False
+        self._feeder = threading.Thread(target=self._feed, name="command-feeder", daemon=True)
+
+    def start(self, timeout: float = 60.0) -> LoopProcess:
+        self._proc.start()
+        if not self._conn.poll(timeout):
+            raise RuntimeError("control-loop process did not start")
+        _, robot, recordings = self._conn.recv()
+        self.robot = robot_from_dict(robot)
+        from pathlib import Path
+        self.recordings_dir = Path(recordings)
+        self._feeder.start()
+        atexit.register(self.stop)
+        return self
+
+    def _feed(self) -> None:
+        next_events = 0.0
+        while not self._stop.is_set():
+            now = time.monotonic()
+            v_t, v_r, status = self.gate.command(now)
+            with self._arr.get_lock():
+                self._arr[:] = [v_t, v_r, float(_STATUS.index(status)), now]
+            if now >= next_events:
+                next_events = now + 0.1
+                events = self.gate.drain_events()
+                if events:
+                    self._call(("events", events))
+            time.sleep(FEED_PERIOD)
+
+    def _call(self, msg):
+        with self._lock:
+            self._conn.send(msg)
+            return self._conn.recv()
+
+    def snapshot(self) -> dict:
+        snap = self._call(("snapshot", self._map_version))
+        if snap.get("map") == "unchanged":
+            snap["map"] = self._map
+        elif snap.get("map") is not None:
+            self._map, self._map_version = snap["map"], snap["map"].get("version")
+        return snap
+
+    def post(self, action: dict) -> None:
+        ok, why = self._call(("post", action))
+        if not ok:
+            raise ValueError(why)
+
+    def stop(self, timeout: float = 10.0) -> None:
+        """Stop the feeder and the loop (the robot stops, the recording closes); idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        self._stop.set()
+        self._feeder.join(1.0)
+        try:
+            self._call(("stop",))
+        except (BrokenPipeError, EOFError, OSError):
+            pass
+        self._proc.join(timeout)
+        if self._proc.is_alive():
+            self._proc.kill()

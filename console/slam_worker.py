@@ -1,0 +1,144 @@
+"""SLAM in a worker process, for the live loop: a 40 Hz scan match never stretches a tick.
+
+:class:`SlamWorkerPose` is the pose source ``slam`` of the live console. The loop sends each
+new scan with the predicted laser pose as the initial guess and goes on; the worker process
+(its own interpreter and GIL, on the other core) matches it and updates the map, and sends
+back the pose of that scan, the occupied cells near the robot (for cases 2 and 3) and, at
+most once a second when the map changed, the map image. The estimate in between is the
+latest SLAM pose plus the dead-reckoned motion since that scan (a few milliseconds' worth).
+If the worker falls behind by more than :data:`MAX_PENDING` scans, new scans are dropped
+and counted rather than queued. Headless runs keep the SLAM inline (:mod:`console.slam_pose`),
+deterministic on the simulated clock.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+
+import numpy as np
+
+from controller.robot import RobotParams
+from controller.slam import LaserScan
+
+from .perception import SOURCE_MAP, ObstacleSet
+from .slam_pose import _head_from_laser, _laser_pose, make_slam, map_image, occupied_near
+
+MAX_PENDING = 2
+"""Scans in flight before new ones are dropped."""
+MAP_PERIOD = 1.0
+"""Seconds (scan time) between map images sent back."""
+
+
+def _worker(conn, w0, center, radius: float) -> None:
+    slam = make_slam(np.asarray(w0), center)
+    map_t, map_version = -np.inf, -1
+    while True:
+        msg = conn.recv()
+        if msg[0] == "stop":
+            return
+        if msg[0] == "reset":
+            slam, map_t, map_version = make_slam(np.asarray(msg[1]), center), -np.inf, -1
+            continue
+        _, t, ranges, angle_min, inc, range_max, hint = msg
+        scan = LaserScan(ranges=ranges, angles=angle_min + inc * np.arange(len(ranges)),
+                         range_max=range_max, timestamp=t)
+        res = slam.update(scan, pose_hint=hint)
+        out = {"t": t, "pose": res.pose_world, "used": res.stats.used,
+               "status": {"scans": slam.n_scans, "map_updates": slam.n_map_updates,
+                          "beams_used": slam.stats.used, "beams_dropped": slam.stats.dropped},
+               "points": occupied_near(slam, res.pose_world[:2], radius)}
+        if slam.n_map_updates != map_version and t >= map_t + MAP_PERIOD:
+            out["map"] = map_image(slam)
+            map_t, map_version = t, slam.n_map_updates
+        conn.send(out)
+
+
+class RemoteMapObstacles:
+    """Case 2/3 obstacle source fed by the worker: the occupied cells near the robot."""
+
+    def __init__(self):
+        self._out = ObstacleSet.empty()
+        self._map: dict | None = None
+        self._status: dict | None = None
+
+    def receive(self, result: dict) -> None:
+        pts = result["points"]
+        self._out = ObstacleSet(pts, np.full(len(pts), SOURCE_MAP, dtype=np.uint8))
+        self._status = result["status"]
+        if "map" in result:
+            self._map = result["map"]
+
+    def reset(self) -> None:
+        self._out, self._map, self._status = ObstacleSet.empty(), None, None
+
+    def update(self, meas, q: np.ndarray) -> ObstacleSet:
+        return self._out
+
+    def map_snapshot(self) -> dict | None:
+        return self._map
+
+    def slam_status(self) -> dict | None:
+        return self._status
+
+
+class SlamWorkerPose:
+    """Pose source ``slam`` with the SLAM in a worker process (see the module docstring)."""
+
+    name = "slam"
+
+    def __init__(self, robot: RobotParams, w0: np.ndarray, center: np.ndarray | None = None):
+        self.robot, self.center = robot, center
+        self.radius = 2 * robot.l * robot.n + 0.5
+        self.map_obstacles = RemoteMapObstacles()
+        ctx = mp.get_context("spawn")  # a clean interpreter: no threads or sockets inherited
+        self._conn, child = ctx.Pipe()
+        self._proc = ctx.Process(target=_worker, args=(child, np.asarray(w0, float), center,
+                                                       self.radius), daemon=True, name="slam")
+        self._proc.start()
+        self.dropped = 0
+        """Scans not sent because the worker was behind."""
+        self.reset(w0, restart=False)
+
+    def reset(self, w0: np.ndarray, restart: bool = True) -> None:
+        self.w = np.asarray(w0, dtype=float).copy()
+        self._dr_at: dict[float, np.ndarray] = {}  # dead-reckoned w at each pending scan time
+        self._pending = 0
+        self.map_obstacles.reset()
+        if restart:
+            self._conn.send(("reset", self.w.copy()))
+
+    def update(self, meas, w_dot_cmd: np.ndarray, dt: float) -> tuple[np.ndarray, str]:
+        if np.all(np.isfinite(w_dot_cmd)):
+            self.w = self.w + dt * np.asarray(w_dot_cmd, dtype=float)  # prediction
+        status = "ok"
+        while self._conn.poll():
+            r = self._conn.recv()
+            self._pending -= 1
+            w_then = self._dr_at.pop(r["t"], None)
+            self.map_obstacles.receive(r)
+            if r["used"] < 10 or w_then is None:
+                status = f"scan with {r['used']} usable beams: dead reckoning"
+                continue
+            w_slam = _head_from_laser(r["pose"], w_then[2])
+            self.w = w_slam + (self.w - w_then)  # plus the motion since that scan
+        scan = meas.scan
+        if scan is not None:
+            if self._pending >= MAX_PENDING:
+                self.dropped += 1
+            else:
+                self._conn.send(("scan", scan.t, np.asarray(scan.ranges, float), scan.angle_min,
+                                 scan.angle_increment, scan.range_max, _laser_pose(self.w)))
+                self._dr_at[scan.t] = self.w.copy()
+                self._pending += 1
+        if not self._proc.is_alive():
+            status = "SLAM worker stopped: dead reckoning"
+        return self.w.copy(), status
+
+    def close(self) -> None:
+        try:
+            self._conn.send(("stop",))
+        except (BrokenPipeError, OSError):
+            pass
+        self._proc.join(2.0)
+        if self._proc.is_alive():
+            self._proc.kill()
