@@ -219,6 +219,8 @@ class ControlLoop:
 
     def _halt(self, meas, status: Status, why: str, q=None, obstacles=None) -> TickRecord:
         """Stop the robot (zero yaw velocities, lifts held) and record why."""
+        if self.scheduler is not None:
+            self.scheduler.cancel()
         if self.backend.state.value == "active":  # in ERROR the backend has stopped already
             try:
                 self.backend.stop()

@@ -101,6 +101,13 @@ class AheadScheduler:
             return sel, False
         return None, False
 
+    def cancel(self) -> None:
+        """Drop a selection in flight (the robot was halted: its prediction is void). The
+        next tick that moves selects afresh, inline, for the current state."""
+        if self._future is not None:
+            self._future.cancel()
+        self._future, self._job_tk = None, None
+
     def close(self) -> None:
         if self._pool is not None:
             self._pool.shutdown(wait=False, cancel_futures=True)
