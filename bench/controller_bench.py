@@ -9,8 +9,6 @@ pseudo-inverse with η from central finite differences.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from controller.cost import evaluate
@@ -24,19 +22,10 @@ from controller.robot import RobotParams
 from controller.selection import select_mode, select_mode_reference
 from controller.step import joint_step
 
+from .timing import median_ms
+
 Q0 = np.array([0.0, 0.0, np.pi, 0.4, 0.34, -0.3, -0.4, -0.11, 0.37, 0.26, -0.26])
 CMD = (0.05, 0.1)
-
-
-def median_ms(fn, repeat: int, warmup: int = 2) -> float:
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times) * 1e3)
 
 
 def _joint_law_baseline(q, lifted, obstacles, robot, params, g):

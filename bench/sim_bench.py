@@ -12,8 +12,6 @@ every edge and circle, for the same rays. The simulator needs one scan well unde
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from controller.robot import RobotParams
@@ -21,15 +19,7 @@ from controller.sensors import laser_pose_map, sensor_rays_map
 from hardware.sim.field import load_field
 from hardware.sim.raycast import cast_fan, cast_rays, cast_rays_loop
 
-
-def _median_ms(fn, repeats: int) -> float:
-    fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times) * 1e3)
+from .timing import median_ms
 
 
 def bench_raycast(quick: bool = False) -> dict:
@@ -59,9 +49,9 @@ def bench_raycast(quick: bool = False) -> dict:
     got = cast_fan(snap, np.array([x, y]), a0, inc, la.beams, la.height, la.max_range)
     agree = bool(np.allclose(np.nan_to_num(got, posinf=-1), np.nan_to_num(ref, posinf=-1),
                              atol=1e-9))
-    fast_ms = _median_ms(fast, 50 if quick else 300)
-    base_ms = _median_ms(baseline, 3 if quick else 10)
-    laser_ms = _median_ms(lambda: cast_fan(snap, np.array([x, y]), a0, inc, la.beams,
+    fast_ms = median_ms(fast, 50 if quick else 300)
+    base_ms = median_ms(baseline, 3 if quick else 10)
+    laser_ms = median_ms(lambda: cast_fan(snap, np.array([x, y]), a0, inc, la.beams,
                                            la.height, la.max_range), 50 if quick else 300)
     return {"raycast_ms": round(fast_ms, 4), "raycast_baseline_ms": round(base_ms, 2),
             "raycast_speedup": round(base_ms / fast_ms, 1),
