@@ -249,6 +249,32 @@
   }
   setInterval(listRecordings, 5000);
 
+  // ---------------------------------------------------------------- replay controls ------
+  let seeking = false;
+  const replay = (body) => api("POST", "/api/replay", body).catch(showErr);
+  $("rp-play").addEventListener("click", () => {
+    const r = S.lastState && S.lastState.replay;
+    replay({action: r && r.playing ? "pause" : "play"});
+  });
+  $("rp-seek").addEventListener("input", () => { seeking = true; });
+  $("rp-seek").addEventListener("change", () => {
+    seeking = false;
+    replay({action: "seek", t: Number($("rp-seek").value)});
+  });
+  $("rp-speed").addEventListener("change", () =>
+    replay({action: "speed", speed: Number($("rp-speed").value)}));
+  function renderReplay(r) {
+    $("replay").classList.toggle("hidden", !r);
+    if (!r) return;
+    $("rp-file").textContent = r.file;
+    $("rp-play").textContent = r.playing ? "Pause" : "Play";
+    const seek = $("rp-seek");
+    seek.min = r.start; seek.max = r.end;
+    if (!seeking) seek.value = r.t;
+    $("rp-time").textContent = `${r.t.toFixed(1)} / ${r.end.toFixed(1)} s`;
+    if (document.activeElement !== $("rp-speed")) $("rp-speed").value = String(r.speed);
+  }
+
   let bannerTimer = null;
   function banner(text, ms) {
     const b = $("banner");
@@ -372,6 +398,7 @@
       for (const [k] of PARAMS) if (k in m.params) $("param-" + k).value = m.params[k];
       paramsFilled = true;
     }
+    renderReplay(m.replay);
     const rec = m.recording;
     $("record").textContent = rec ? "Stop recording" : "Start recording";
     if (rec) $("rec-msg").textContent = `${rec.path.split("/").pop()} · ${rec.samples} samples`;

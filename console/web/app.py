@@ -66,6 +66,12 @@ class ParamsBody(_Body):
     values: dict[str, Any]
 
 
+class ReplayBody(_Body):
+    action: Literal["play", "pause", "seek", "speed"]
+    t: float | None = None
+    speed: float | None = None
+
+
 class RecordStartBody(_Body):
     name: str | None = None
 
@@ -96,7 +102,7 @@ def jsonable(x: Any) -> Any:
 _STATE_KEYS = ("t", "tick", "q", "q_true", "psi", "psi_ref", "mode", "lifted", "u", "cmd", "V",
                "V_s", "V_l", "V_o", "d", "min_d", "status", "status_message", "case",
                "mode_set", "params", "loop", "health", "recording", "slam", "events", "pose_status",
-               "limited_joints", "clearance_true", "collisions")
+               "limited_joints", "clearance_true", "collisions", "replay")
 
 
 def status_payload(snap: dict[str, Any], gate: TeleopGate) -> dict[str, Any]:
@@ -292,6 +298,16 @@ def create_app(loop: Any, gate: TeleopGate, settings: ConsoleSettings | None = N
     @app.post("/api/mode_set")
     async def api_mode_set(body: ModeSetBody, c: WriterDep):
         return post(c, {"type": "mode_set", "value": body.value})
+
+    @app.post("/api/replay")
+    async def api_replay(body: ReplayBody, c: WriterDep):
+        """Play, pause, seek (t, s) or set the speed of a replayed recording."""
+        action = {"type": "replay", "action": body.action}
+        if body.t is not None:
+            action["t"] = body.t
+        if body.speed is not None:
+            action["speed"] = body.speed
+        return post(c, action)
 
     @app.post("/api/params")
     async def api_params(body: ParamsBody, c: WriterDep):
