@@ -34,6 +34,7 @@ from controller.kinematics import head_velocity_desired
 from controller.obstacles import ObstacleIndex
 from controller.params import ControllerParams
 from controller.robot import RobotParams
+from controller.sensors import laser_pose_map, scan_points_map, sensor_rays_map
 from controller.status import Status
 from controller.step import Controller
 from hardware.backend import Backend, Command, SimClock
@@ -93,6 +94,7 @@ class ControlLoop:
         self._stopped = False
         self._fault: str | None = None
         self._map_version = None
+        self._last_scan = None
         self.t0: float | None = None
         self.tick_count = 0
         self.last: TickRecord | None = None
@@ -390,9 +392,29 @@ class ControlLoop:
         snap.update(self._extras(rec))
         return snap
 
+    def _sensor_view(self, rec: TickRecord) -> dict:
+        """Laser points (map frame, from the latest scan at the estimated pose) and the link
+        sensor rays (S, 2, 2): origin to the hit, or to the maximum range when nothing was seen."""
+        out = {"scan_points": None, "sensor_rays": None, "sensor_hits": None}
+        meas = rec.meas
+        if meas is None or not np.all(np.isfinite(rec.q)):
+            return out
+        if meas.scan is not None:
+            self._last_scan = meas.scan
+        if self._last_scan is not None:
+            out["scan_points"] = scan_points_map(self._last_scan, laser_pose_map(rec.q))
+        origins, dirs = sensor_rays_map(rec.q, self.robot)
+        r = np.asarray(meas.ranges, dtype=float)
+        if r.shape == (len(origins),):
+            hit = np.isfinite(r)
+            reach = np.where(hit, r, self.robot.range_sensor.max_range)
+            out["sensor_rays"] = np.stack([origins, origins + reach[:, None] * dirs], axis=1)
+            out["sensor_hits"] = hit
+        return out
+
     def _extras(self, rec: TickRecord) -> dict:
         health = self._health
-        return {
+        return {**self._sensor_view(rec),
             "obstacles": rec.obstacles.points_map if rec.obstacles is not None else np.zeros((0, 2)),
             "obstacle_sources": (rec.obstacles.sources if rec.obstacles is not None
                                  else np.zeros(0, np.uint8)),

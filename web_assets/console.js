@@ -385,7 +385,7 @@
     $("st-obs").textContent = `${m.n_obstacles} points, scan ${m.n_scan}, map v${m.map_version ?? "—"}`;
     $("st-slam").textContent = m.slam ? Object.entries(m.slam).filter(([, v]) =>
       v === null || typeof v !== "object").map(([k, v]) =>
-      `${k} ${typeof v === "number" ? fmt(v, 3) : v}`).join(", ") : "—";
+      `${k} ${typeof v === "number" ? (Number.isInteger(v) ? v : fmt(v, 3)) : v}`).join(", ") : "—";
     $("field-name").textContent = m.field && m.field.name ? "field " + m.field.name : "";
     if (!(now < pending.case)) {
       document.querySelectorAll("input[name=case]").forEach((el) => {

@@ -45,6 +45,9 @@ SOURCE_COLORS = {1: (255, 120, 0), 2: (0, 150, 255)}  # link sensors, map (paper
 OTHER_SOURCE_COLOR = (120, 120, 120)
 LINK_HEIGHT = 0.03
 WHEEL_RADIUS = 0.02
+RAY_HEIGHT = 0.03  # m, the link sensors' beam height (DESIGN §4 default)
+RAY_HIT = (255, 140, 0)
+RAY_MISS = (170, 170, 170)
 WHEEL_WIDTH = 0.012
 
 
@@ -174,6 +177,7 @@ class SnakeScene:
             self._update_map(snap.get("map"))
             self._update_obstacles(snap.get("obstacles"), snap.get("obstacle_sources"))
             self._update_scan(snap.get("scan_points"))
+            self._update_rays(snap.get("sensor_rays"), snap.get("sensor_hits"))
             self._update_trails(snap)
 
     def _update_robot(self, snap: dict[str, Any]) -> None:
@@ -364,6 +368,25 @@ class SnakeScene:
                 precision="float32"))
         else:
             handle.points = xyz
+
+    def _update_rays(self, rays: Any, hits: Any) -> None:
+        """Link range sensor rays (S, 2, 2), origin to hit (orange) or to maximum range (grey)."""
+        segs = _array(rays)
+        if segs.ndim != 3 or segs.shape[1:] != (2, 2) or not np.all(np.isfinite(segs)):
+            return
+        z = np.full(segs.shape[:2] + (1,), RAY_HEIGHT)
+        pts = np.concatenate([segs, z], axis=-1).astype(np.float32)
+        hit = _array(hits).astype(bool).reshape(-1)
+        colors = np.where(hit[:, None, None] if hit.size == len(pts) else False,
+                          np.array(RAY_HIT, np.uint8), np.array(RAY_MISS, np.uint8))
+        colors = np.broadcast_to(colors, pts.shape).astype(np.uint8)
+        handle = self._handles.get("/sensors/rays")
+        if handle is None:
+            self._add("/sensors/rays", self.scene.add_line_segments(
+                "/sensors/rays", points=pts, colors=colors, thickness=0.002))
+        else:
+            handle.points = pts
+            handle.colors = colors
 
     def _update_trails(self, snap: dict[str, Any]) -> None:
         for key, qkey in (("estimate", "q"), ("true", "q_true")):
