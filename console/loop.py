@@ -245,6 +245,8 @@ class ControlLoop:
     def _finish(self, rec: TickRecord) -> TickRecord:
         self.last = rec
         self.tick_count += 1
+        if rec.meas is not None and rec.meas.scan is not None:
+            self._last_scan = rec.meas.scan  # for the console's laser view
         for observer in self.observers:
             observer(rec)
         if self.recorder is not None:
@@ -399,8 +401,6 @@ class ControlLoop:
         meas = rec.meas
         if meas is None or not np.all(np.isfinite(rec.q)):
             return out
-        if meas.scan is not None:
-            self._last_scan = meas.scan
         if self._last_scan is not None:
             out["scan_points"] = scan_points_map(self._last_scan, laser_pose_map(rec.q))
         origins, dirs = sensor_rays_map(rec.q, self.robot)
