@@ -90,6 +90,15 @@ def assert_stationary(c, dt: float = 0.3):
     assert max(abs(a - b) for a, b in zip(q1[3:], q2[3:], strict=True)) < 0.01, (q1, q2)
 
 
+def wait_estopped(c, timeout: float = 2.0) -> None:
+    """The E-stop travels over the control socket: wait for the gate to latch it."""
+    t0 = time.monotonic()
+    while not c.gate.estopped:
+        if time.monotonic() - t0 > timeout:
+            raise AssertionError(f"E-stop not latched after {timeout} s: {c.gate.state()}")
+        time.sleep(0.01)
+
+
 def wait_moving(c, timeout: float = 3.0):
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout:
@@ -202,14 +211,14 @@ def test_keyboard_drives_and_escape_estops(make_console, new_page):
     assert_progress(c, q0, 0.02)
     page.keyboard.press("Escape")
     page.wait_for_function("() => snakeConsole.lastState && snakeConsole.lastState.estop")
-    assert c.gate.estopped
+    wait_estopped(c)
 
 
 def test_estop_latches_until_cleared(make_console, new_page):
     c = make_console()
     page = open_console(new_page(), c)
     page.locator("#estop").click()
-    assert c.gate.estopped
+    wait_estopped(c)
     page.wait_for_function("() => snakeConsole.lastState && snakeConsole.lastState.status"
                            " === 'e_stop'")
     expect(page.locator("#estop")).to_have_class("latched")
