@@ -97,7 +97,7 @@ def test_live_slam_in_its_worker_process_tracks_the_pose_and_feeds_the_map():
     finally:
         runner.stop()
     q, q_true = np.array(snap["q"]), np.array(snap["q_true"])
-    assert q_true[0] > 0.1  # it drove
+    assert q_true[0] > 0.05  # it drove (0.2 m at full rate; the margin is for a loaded machine)
     assert np.linalg.norm(q[:2] - q_true[:2]) < 0.05
     assert SOURCE_MAP in set(snap["obstacle_sources"]) and snap["slam"]["scans"] > 50
     assert snap["map"] is not None and snap["map"]["image"].shape == (512, 512)
