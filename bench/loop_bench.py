@@ -20,8 +20,8 @@ CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic"
                  "--disable-component-update", "--disable-sync"]
 
 
-def measure(seconds: float, ahead: bool = True, browser: bool = True, browser_nice: int = 0,
-            scene: bool = True, separate: bool = True) -> dict:
+def measure(seconds: float, browser: bool = True, scene: bool = True,
+            separate: bool = True) -> dict:
     from console.live import LoopThread
     from console.loop_process import LoopProcess
     from console.scheduler import AheadScheduler
@@ -39,8 +39,7 @@ def measure(seconds: float, ahead: bool = True, browser: bool = True, browser_ni
         s = build_sim_session("A", case=3, pose="slam", autopilot=False,
                               command_source=gate.command, clock=WallClock(),
                               recordings_dir="/tmp/snake-bench-recordings")
-        if ahead:
-            s.loop.scheduler = AheadScheduler()
+        s.loop.scheduler = AheadScheduler()
         loop, runner = s.loop, LoopThread(s.loop)
         runner.start()
         stop_hooks = [runner.stop]
@@ -53,8 +52,6 @@ def measure(seconds: float, ahead: bool = True, browser: bool = True, browser_ni
             from playwright.sync_api import sync_playwright
             with sync_playwright() as pw:
                 b = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-                if browser_nice:
-                    _renice_children(browser_nice)
                 page = b.new_page(viewport={"width": 1280, "height": 800})
                 page.goto(server.url + "/")
                 page.wait_for_timeout(2000)  # page scripts, sockets and viser up
@@ -80,13 +77,6 @@ def _wait_snapshot(loop, timeout: float = 30.0) -> dict:
             return snap
         time.sleep(0.05)
     raise RuntimeError("the control loop produced no tick")
-
-
-def _renice_children(nice: int) -> None:
-    """Lower the priority of the browser's processes (children of this process, and theirs)."""
-    import subprocess
-    subprocess.run(["sh", "-c", f"for p in $(pgrep -f /usr/lib/chromium); do renice -n {nice} -p $p; done"],
-                   capture_output=True, check=False)
 
 
 def bench_loop(quick: bool = False) -> dict:

@@ -10,7 +10,6 @@ import gc
 import os
 import sys
 import threading
-from typing import Any
 
 from .loop import ControlLoop
 
@@ -65,10 +64,3 @@ class LoopThread:
     def alive(self) -> bool:
         return self._thread.is_alive()
 
-
-def console_app(loop: ControlLoop, gate: Any, settings: Any):
-    """The FastAPI app with the control loop started and stopped by its lifespan."""
-    from .web import create_app
-
-    runner = LoopThread(loop)
-    return create_app(loop, gate, settings, on_startup=[runner.start], on_shutdown=[runner.stop]), runner

@@ -18,8 +18,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--case", default="1", help="obstacle source: 1 sensors, 2 map, 3 both, "
                    "or 'oracle' (true geometry, tests only)")
     p.add_argument("--obstacles", choices=["oracle"], help="same as --case oracle")
-    p.add_argument("--pose", choices=["truth", "odometry", "slam"], default=None,
-                   help="pose source (default: slam when available, else truth)")
+    p.add_argument("--pose", choices=["truth", "odometry", "slam"], default="slam",
+                   help="pose source: slam (default, as on the robot), truth (the simulator's "
+                   "ground truth, for tests and analysis), odometry")
     p.add_argument("--duration", type=float, default=120.0, help="simulated seconds (max)")
     p.add_argument("--autopilot", action="store_true", help="pure pursuit along the field's path")
     p.add_argument("--record", metavar="FILE.mcap", help="record the session")
@@ -30,11 +31,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rate", type=float, default=100.0, help="control rate (Hz)")
     p.add_argument("--speed", type=float, default=0.05, help="autopilot speed v_t (m/s)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-
-
-def default_pose() -> str:
-    import importlib.util
-    return "slam" if importlib.util.find_spec("console.slam_pose") else "truth"
 
 
 def run_headless(args: argparse.Namespace, progress=None) -> dict:
@@ -51,7 +47,7 @@ def run_headless(args: argparse.Namespace, progress=None) -> dict:
         raise SystemExit("run: headless runs need --autopilot (there is no operator)")
     robot = load_robot(args.config)
     params = ControllerParams(mode_set=args.modes, a_o=0.0 if args.no_avoid else 30.0)
-    pose = args.pose or default_pose()
+    pose = args.pose
     session = build_sim_session(args.field, case=case, pose=pose, seed=args.seed, robot=robot,
                                 params=params, rate=args.rate, speed=args.speed)
     loop, fld = session.loop, session.field
