@@ -82,7 +82,11 @@ def time_until_stopped(c, timeout: float = 2.0) -> float:
 
 
 def assert_stationary(c, dt: float = 0.3):
-    """Head pose unchanged (1 mm, 0.01 rad) and joints within encoder noise (a few ticks)."""
+    """Head pose unchanged (1 mm, 0.01 rad) and joints within encoder noise (a few ticks).
+
+    /api/state is served from a cache up to 20 ms old, so the first reading waits that long:
+    otherwise it can predate the stop by a tick or two of full joint speed."""
+    time.sleep(0.05)
     q1 = state(c)["q"]
     time.sleep(dt)
     q2 = state(c)["q"]
