@@ -119,6 +119,8 @@ class Perception:
         self.sensor, self.map_source, self.oracle = sensor, map_source, oracle
         self.check_case(case)
         self.case = case
+        self._union_key: tuple = (None, None)  # the (sensor, map) sets the union was built from
+        self._union = ObstacleSet.empty()
 
     def check_case(self, case) -> None:
         if case == "oracle":
@@ -149,7 +151,7 @@ class Perception:
             return sensed
         if self.case == 2:
             return mapped
-        key = getattr(self, "_union_key", (None, None))
+        key = self._union_key
         if key[0] is not sensed or key[1] is not mapped:  # held references: identity is safe
             self._union_key, self._union = (sensed, mapped), ObstacleSet.union(sensed, mapped)
         return self._union

@@ -105,7 +105,6 @@ class SlamPose:
         self.slam = make_slam(self.w, self.center)
         self.map_obstacles = getattr(self, "map_obstacles", None) or MapObstacles(self.robot)
         self.map_obstacles.attach(self.slam)
-        self.last_result = None
 
     def update(self, meas, w_dot_cmd: np.ndarray, dt: float) -> tuple[np.ndarray, str]:
         if np.all(np.isfinite(w_dot_cmd)):
@@ -114,17 +113,10 @@ class SlamPose:
         if scan is None:
             return self.w.copy(), "ok"
         result = self.slam.update(_to_scan(scan), pose_hint=_laser_pose(self.w))
-        self.last_result = result
         if result.stats.used < 10:
             return self.w.copy(), f"scan with {result.stats.used} usable beams: dead reckoning"
         self.w = _head_from_laser(result.pose_world, self.w[2])
         return self.w.copy(), "ok"
-
-    def status(self) -> dict:
-        s = self.slam.stats
-        return {"scans": self.slam.n_scans, "map_updates": self.slam.n_map_updates,
-                "beams_used": s.used, "beams_dropped": s.dropped,
-                "pose": [round(float(x), 4) for x in self.w]}
 
 
 class MapObstacles:
@@ -143,7 +135,6 @@ class MapObstacles:
         self._out = ObstacleSet.empty()
         self._key = None
         self._t = -np.inf
-        self.version = 0
 
     def attach(self, slam: SlamProcessor) -> None:
         self.slam = slam
@@ -170,7 +161,6 @@ class MapObstacles:
             return self._out
         self._key, self._t = key, meas.t
         self._out = self._cells_near(q[:2])
-        self.version += 1
         return self._out
 
     def _cells_near(self, center: np.ndarray) -> ObstacleSet:

@@ -60,6 +60,8 @@ class RemoteMapObstacles:
         self._out = ObstacleSet.empty()
         self._map: dict | None = None
         self._status: dict | None = None
+        self.scans_dropped = 0
+        """Scans the pose source did not send because the worker was behind."""
 
     def receive(self, result: dict) -> None:
         pts = result["points"]
@@ -78,7 +80,9 @@ class RemoteMapObstacles:
         return self._map
 
     def slam_status(self) -> dict | None:
-        return self._status
+        if self._status is None:
+            return None
+        return {**self._status, "scans_dropped": self.scans_dropped}
 
 
 class SlamWorkerPose:
@@ -95,8 +99,6 @@ class SlamWorkerPose:
         self._proc = ctx.Process(target=_worker, args=(child, np.asarray(w0, float), center,
                                                        self.radius), daemon=True, name="slam")
         self._proc.start()
-        self.dropped = 0
-        """Scans not sent because the worker was behind."""
         self.reset(w0, restart=False)
 
     def reset(self, w0: np.ndarray, restart: bool = True) -> None:
@@ -124,7 +126,7 @@ class SlamWorkerPose:
         scan = meas.scan
         if scan is not None:
             if self._pending >= MAX_PENDING:
-                self.dropped += 1
+                self.map_obstacles.scans_dropped += 1
             else:
                 self._conn.send(("scan", scan.t, np.asarray(scan.ranges, float), scan.angle_min,
                                  scan.angle_increment, scan.range_max, _laser_pose(self.w)))
