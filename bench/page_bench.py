@@ -3,10 +3,15 @@
 The console of ``snake-console demo`` (the loop in its own process, field A, case 3, SLAM, the
 3D view and the head camera in theirs) and headless Chromium (1400 × 860) holding W. Measured
 at the server: the gaps between the teleop heartbeats it receives (p50, p99, max, gaps over
-the 0.25 s stale limit) and the stale stops in the loop's status (sampled every 0.5 s).
+the 0.25 s stale limit) and the stale stops in the loop's status (sampled every 0.5 s). Measured
+in the page (``send_*``): the gaps between the heartbeats it hands to its WebSocket, so a gap
+the browser made is told apart from one the server's process made (here both share 2 cores;
+on a robot the browser runs on another machine).
 
 * ``page_view_cross_*``: the 3D view in a cross-site iframe (the page on 127.0.0.1, the view on
-  localhost: Chromium renders it in another process) — what the page does;
+  localhost: Chromium renders it in another process) with its frame-rate cap
+  (``view_fps_cross_site``) — what the page does;
+* ``page_view_uncapped_*``: the same, uncapped (viser renders every animation frame);
 * ``page_view_same_*``: baseline, the same-origin iframe of before (its WebGL on the page's
   main thread);
 * ``page_view_off_*``: baseline, no 3D view at all.
@@ -19,8 +24,19 @@ run; the simulated render's own time (``camera_render_ms``).
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 from bench.loop_bench import CHROMIUM, CHROMIUM_ARGS
+
+SEND_SPY = """
+window.__sends = [];
+const send = WebSocket.prototype.send;
+WebSocket.prototype.send = function (d) {
+  if (typeof d === "string" && d.includes('"teleop"')) window.__sends.push(performance.now());
+  return send.call(this, d);
+};
+"""
+"""Logs when the page hands each heartbeat to its WebSocket (bench instrumentation only)."""
 
 
 def _q(xs: list[float], p: float) -> float | None:
@@ -28,8 +44,16 @@ def _q(xs: list[float], p: float) -> float | None:
     return round(xs[min(len(xs) - 1, int(p * len(xs)))], 1) if xs else None
 
 
-def drive(view: str, seconds: float, camera: bool = True) -> dict:
-    """Hold W for ``seconds`` with the 3D view ``view`` ("cross", "same" or "off")."""
+def _gaps(ts: list[float], prefix: str) -> dict:
+    g = [y - x for x, y in zip(ts, ts[1:], strict=False)]
+    return {f"{prefix}p50": _q(g, 0.5), f"{prefix}p99": _q(g, 0.99),
+            f"{prefix}max": round(max(g), 1) if g else None,
+            f"{prefix}over_250ms": sum(x > 250 for x in g)}
+
+
+def drive(view: str, seconds: float, camera: bool = True, fps: float | None = None) -> dict:
+    """Hold W for ``seconds`` with the 3D view ``view`` ("cross", "same" or "off"); ``fps`` is
+    the cross-site view's frame-rate cap (None: the settings' default, 0: uncapped)."""
     from playwright.sync_api import sync_playwright
 
     from console.operator.teleop import TeleopGate
@@ -49,6 +73,8 @@ def drive(view: str, seconds: float, camera: bool = True) -> dict:
     loop = LoopProcess(gate, field="A", case=3, pose="slam",
                        recordings_dir="/tmp/snake-bench-recordings").start()
     settings = ConsoleSettings(port=0, scene=view != "off", camera=camera)
+    if fps is not None:
+        settings = replace(settings, view_fps_cross_site=fps)
     app = create_app(loop, gate, settings, on_shutdown=[loop.stop])
     server = ConsoleServer(app, settings).start(timeout=180)
     stale = samples = 0
@@ -56,6 +82,7 @@ def drive(view: str, seconds: float, camera: bool = True) -> dict:
         with sync_playwright() as pw:
             b = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
             page = b.new_page(viewport={"width": 1400, "height": 860})
+            page.add_init_script(SEND_SPY)
             page.goto(server.url + "/")
             page.wait_for_function("() => window.snakeConsole && snakeConsole.owner", timeout=60000)
             if view == "same":
@@ -63,11 +90,13 @@ def drive(view: str, seconds: float, camera: bool = True) -> dict:
             page.wait_for_timeout(5000)
             first = page.evaluate("document.getElementById('st-status').textContent")
             page.keyboard.down("w")
+            page.evaluate("window.__sends = []")
             t0 = time.monotonic()
             while time.monotonic() - t0 < seconds:
                 time.sleep(0.5)
                 samples += 1
                 stale += str(loop.snapshot().state.status) == "stale_command"
+            sends = page.evaluate("window.__sends")
             page.keyboard.up("w")
             cam = page.evaluate("({frames: snakeConsole.camera.frames,"
                                 " lat: snakeConsole.camera.latencyMs.slice()})")
@@ -77,10 +106,8 @@ def drive(view: str, seconds: float, camera: bool = True) -> dict:
             b.close()
     finally:
         server.stop()
-    a = [x for x in arrivals if x >= t0]
-    gaps = [(y - x) * 1e3 for x, y in zip(a, a[1:], strict=False)]
-    return {"first_status": first, "p50": _q(gaps, 0.5), "p99": _q(gaps, 0.99),
-            "max": round(max(gaps), 1) if gaps else None, "over_250ms": sum(g > 250 for g in gaps),
+    a = [x * 1e3 for x in arrivals if x >= t0]
+    return {"first_status": first, **_gaps(a, ""), **_gaps(sends, "send_"),
             "stale_samples": f"{stale}/{samples}", "page_late_ms": round(late or 0, 1),
             "in_control_at_end": in_control,  # False: the page lost control (silent > 2 s)
             "camera_fps": round(cam["frames"] / (seconds + 5), 1), "camera_latency_p50_ms": _q(cam["lat"], 0.5),
@@ -103,10 +130,11 @@ def render_ms() -> float:
 def bench_page(quick: bool = False) -> dict:
     seconds = 20.0 if quick else 60.0
     out: dict = {"camera_render_ms": render_ms()}
-    for view in ("cross", "same", "off"):
-        r = drive(view, seconds)
+    for name, view, fps in (("cross", "cross", None), ("uncapped", "cross", 0.0),
+                            ("same", "same", None), ("off", "off", None)):
+        r = drive(view, seconds, fps=fps)
         for k, v in r.items():
-            out[f"page_view_{view}_{k}"] = v
+            out[f"page_view_{name}_{k}"] = v
     off = drive("cross", seconds, camera=False)
     out["camera_loop_p99_ms_on"] = out["page_view_cross_loop_p99_ms"]
     out["camera_loop_p99_ms_off"] = off["loop_p99_ms"]

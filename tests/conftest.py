@@ -105,7 +105,8 @@ class RunningConsole:
 @pytest.fixture
 def make_console(tmp_path: Path) -> Iterator[Callable[..., RunningConsole]]:
     """Factory ``make_console(field="A", case=3, host="127.0.0.1", token=None, scene=False,
-    scene_process=True, limits=None, loop_factory=None, camera=False)``: a served console (``loop_factory``:
+    scene_process=True, limits=None, loop_factory=None, camera=False, settings=None)``: a served
+    console (``settings``: more ``ConsoleSettings`` fields; ``loop_factory``:
     another loop than the simulator's, e.g. the serial backend's); ``host`` sets the access policy (the
     server always listens on loopback). All consoles are stopped at teardown."""
     running: list[RunningConsole] = []
@@ -113,17 +114,19 @@ def make_console(tmp_path: Path) -> Iterator[Callable[..., RunningConsole]]:
     def factory(field: str = "A", case: int = 3, host: str = "127.0.0.1",
                 token: str | None = None, scene: bool = False, scene_process: bool = True,
                 limits: Limits | None = None, loop_factory: Callable[..., LoopHandle] | None = None,
-                camera: bool = False, **kwargs: Any) -> RunningConsole:
+                camera: bool = False, settings: dict[str, Any] | None = None,
+                **kwargs: Any) -> RunningConsole:
         gate = TeleopGate(limits or Limits())
         handle = (loop_factory or LOOP_FACTORY)(field, case, gate,
                                                 tmp_path / f"recordings{len(running)}", **kwargs)
         _record_actions(handle.loop)
-        settings = ConsoleSettings(host=host, port=0, token=token, scene=scene,
-                                   scene_process=scene_process, camera=camera)
-        app = create_app(handle.loop, gate, settings, on_startup=handle.on_startup,
+        console_settings = ConsoleSettings(host=host, port=0, token=token, scene=scene,
+                                           scene_process=scene_process, camera=camera,
+                                           **(settings or {}))
+        app = create_app(handle.loop, gate, console_settings, on_startup=handle.on_startup,
                          on_shutdown=handle.on_shutdown)
-        server = ConsoleServer(app, settings).start()
-        rc = RunningConsole(handle.loop, gate, settings, app, server)
+        server = ConsoleServer(app, console_settings).start()
+        rc = RunningConsole(handle.loop, gate, console_settings, app, server)
         running.append(rc)
         return rc
 

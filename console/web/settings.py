@@ -66,7 +66,12 @@ class ConsoleSettings:
     camera: bool = True
     """Run the head camera the loop names (``loop.camera``), frames on ``/ws/camera``."""
     view_fps: float = 15.0
-    """Frame-rate cap of the 3D view when it must share the page's process (no other host name)."""
+    """Frame-rate cap of the 3D view (frames/s) when it must share the page's process (no
+    other host name)."""
+    view_fps_cross_site: float = 15.0
+    """Frame-rate cap of the 3D view (frames/s) in its cross-site iframe; 0: uncapped. Its own
+    process still shares the machine's cores with the page (and, on a laptop that is also
+    the robot's computer, with the server): measured in ``bench/page_bench.py``."""
 
     def __post_init__(self) -> None:
         if not is_loopback(self.viser_host):

@@ -62,6 +62,54 @@ def test_fresh_page_is_idle_and_the_view_is_cross_site(make_console, new_page):
                            timeout=30000)
 
 
+GL_FRAMES = """
+window.__glFrames = 0;
+let tick = 0, drawn = -1;
+const raf = window.requestAnimationFrame.bind(window);  // the browser's, before embed.js caps it
+(function count() { tick += 1; raf(count); })();
+for (const C of [window.WebGLRenderingContext, window.WebGL2RenderingContext]) {
+  for (const m of ["drawElements", "drawArrays", "drawElementsInstanced", "drawArraysInstanced"]) {
+    const f = C && C.prototype[m];
+    if (!f) continue;
+    C.prototype[m] = function (...args) {
+      if (drawn !== tick) { drawn = tick; window.__glFrames += 1; }
+      return f.apply(this, args);
+    };
+  }
+}
+"""
+"""Counts the animation frames in which a page drew anything with WebGL."""
+
+
+def _view_fps(page, seconds: float = 3.0) -> float:
+    page.frame_locator("#viser").locator("canvas").first.wait_for(state="attached", timeout=60000)
+    view = next(f for f in page.frames if "/viser/" in f.url)
+    view.wait_for_function("() => window.__glFrames > 0", timeout=60000)
+    page.keyboard.down("w")  # a moving robot: viser draws when its scene changes
+    page.wait_for_timeout(1000)
+    n0 = view.evaluate("window.__glFrames")
+    page.wait_for_timeout(seconds * 1000)
+    n = view.evaluate("window.__glFrames") - n0
+    page.keyboard.up("w")
+    return n / seconds
+
+
+def test_cross_site_view_renders_at_its_capped_frame_rate(make_console, new_page):
+    # viser redraws when its scene changes, as fast as the machine lets it (on software WebGL
+    # each frame costs a core for tens to hundreds of ms); the cap (embed.js) leaves the cores
+    # to the page and the server. On a loaded 2-core machine uncapped frames came at 2.3/s, so
+    # the test cannot tell a missing cap there; on a quiet one it can.
+    cap = 5.0
+    c = make_console(scene=True, settings={"view_fps_cross_site": cap})
+    page = new_page(1400, 860)
+    page.add_init_script(GL_FRAMES)
+    page = open_console(page, c)
+    page.wait_for_function("() => snakeConsole.view")
+    assert "fps=5" in page.evaluate("document.getElementById('viser').src")
+    fps = _view_fps(page)
+    assert 0 < fps <= cap + 1, fps
+
+
 def test_escape_inside_the_3d_view_latches_the_estop(make_console, new_page):
     c = make_console(scene=True)
     page = open_console(new_page(1400, 860), c)

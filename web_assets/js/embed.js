@@ -1,7 +1,7 @@
 // Loaded first into the 3D view's page (viser, in an iframe; console/web/proxy.py puts it
 // there). Key events inside an iframe never reach the page around it, so this hands Esc (the
 // E-stop) and the drive keys to the console page, and keeps the drive keys from viser's camera.
-// With ?fps=N it caps viser's frame rate (used only when the view shares the page's process).
+// With ?fps=N it caps viser's frame rate (view_fps, view_fps_cross_site in ConsoleSettings).
 (function () {
   "use strict";
   if (window.parent === window) return;

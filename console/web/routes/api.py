@@ -102,8 +102,10 @@ async def api_view(request: Request, c: WriterDep):
         return {"url": path + f"?fps={c.settings.view_fps:g}", "cross_site": False,
                 "fps": c.settings.view_fps}
     netloc = f"[{other}]" if ":" in other else other
-    return {"url": f"{request.url.scheme}://{netloc}{':' + port if port else ''}{path}",
-            "cross_site": True, "fps": None}
+    fps = c.settings.view_fps_cross_site
+    query = f"?fps={fps:g}" if fps > 0 else ""
+    return {"url": f"{request.url.scheme}://{netloc}{':' + port if port else ''}{path}{query}",
+            "cross_site": True, "fps": fps or None}
 
 
 @router.get("/schema")
