@@ -30,6 +30,39 @@ def joint_velocity(A: np.ndarray, B: np.ndarray, grounded: np.ndarray, w_dot_d: 
     return alpha * eta + (np.swapaxes(Bm, -1, -2) @ y)[..., 0]
 
 
+HELD_RESIDUAL = 1e-9
+"""Largest wheel-constraint residual |Ã ẇ_d − B̃ u| (m/s) a solution with held joints may
+leave; above it the held joints cannot carry the head's motion and the scaled law is kept."""
+
+
+def joint_velocity_held(A: np.ndarray, B: np.ndarray, grounded: np.ndarray,
+                        w_dot_d: np.ndarray, eta: np.ndarray, alpha: float,
+                        held: np.ndarray) -> np.ndarray | None:
+    """Eq. (3) with the joints ``held`` (n−1,) bool fixed (u_k = 0): the head's motion and the
+    redundancy are carried by the other joints, or None when they cannot carry it.
+
+    A held joint's column of B̃ and its entry of η are removed, so the law is solved for the
+    free joints only; the wheels' constraints Ã ẇ_d = B̃ u still hold exactly when the free
+    columns keep B̃'s row rank (checked on the residual, :data:`HELD_RESIDUAL`). This is the
+    saturation-in-the-null-space idea of Flacco, De Luca and Khatib (IEEE T-RO 31(3), 2015)
+    applied to the one hard bound the law meets, the yaw angle limit: a joint that would pass
+    its limit is held there instead of the whole command being scaled to zero. For one mode:
+    A (n−1, 3), B (n−1, n−1), grounded (n−1,), ẇ_d (3,), η (n−1,).
+    """
+    free = ~np.asarray(held, dtype=bool)
+    g = np.asarray(grounded, dtype=bool)
+    Bh = np.where(free[None, :], B, 0.0)
+    try:
+        u = joint_velocity(A, Bh, g, w_dot_d, np.where(free, eta, 0.0), alpha)
+    except np.linalg.LinAlgError:  # a grounded wheel's row has only held joints in it
+        return None
+    rows = np.flatnonzero(g)
+    residual = A[rows] @ w_dot_d - Bh[rows] @ u
+    if not np.all(np.isfinite(u)) or np.max(np.abs(residual), initial=0.0) > HELD_RESIDUAL:
+        return None
+    return u
+
+
 def joint_velocity_pinv(A_tilde: np.ndarray, B_tilde: np.ndarray, w_dot_d: np.ndarray,
                         eta: np.ndarray, alpha: float) -> np.ndarray:
     """Reference form of eq. (3) with an explicit pseudo-inverse, for one mode (tests)."""

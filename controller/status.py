@@ -43,7 +43,8 @@ MESSAGES = {
     Status.IDLE: "no command: holding still",
     Status.SINGULAR: "body shape near singular (det(ÃᵀÃ) below threshold): head velocity not tracked exactly",
     Status.JOINT_SPEED_LIMIT: "joint speed limit: the whole command was scaled down",
-    Status.JOINT_ANGLE_LIMIT: "joint angle limit: the command was scaled to keep every joint inside its range",
+    Status.JOINT_ANGLE_LIMIT: "joint angle limit: a joint is held at its limit and the others carry the motion "
+                              "(or, when they cannot, the command was scaled to keep it in range)",
     Status.NO_FEASIBLE_MODE: "no candidate mode is statically stable and non-singular: kept the current mode",
     Status.STALE_COMMAND: f"operator command is stale (> {COMMAND_TIMEOUT:g} s) or the control socket closed: stopped",
     Status.E_STOP: "E-stop latched: stopped until the operator clears it",

@@ -16,7 +16,7 @@ import numpy as np
 
 from .body import pitch_reference
 from .cost import CostTerms, evaluate
-from .joint_law import apply_limits, joint_velocity
+from .joint_law import apply_limits, joint_velocity, joint_velocity_held
 from .kinematics import head_velocity_desired
 from .lift import PitchPlan
 from .model import geometry, grounded_mask
@@ -89,11 +89,39 @@ def joint_step(q: np.ndarray, lifted: frozenset[int], cmd: tuple[float, float],
     terms = evaluate(q, g, obstacles, params, robot.l, geom=geom, d_query=DISPLAY_RANGE)
     w_dot_d = head_velocity_desired(q[2], cmd[0], cmd[1])
     u_law = joint_velocity(geom.A, geom.B, g, w_dot_d, terms.eta, params.alpha)
-    u, status, joints = apply_limits(u_law, q[3:], dt, robot.yaw_limit, robot.yaw_speed_limit)
+    u_law, u, status, joints = _hold_at_limits(u_law, q[3:], geom, g, w_dot_d, terms.eta,
+                                               robot, params, dt)
     scale = 0.0 if status is Status.BAD_INPUT else _scale(u, u_law)
     if status is not Status.BAD_INPUT and not terms.det > params.det_min:
         status = Status.SINGULAR  # the most important thing to tell the operator
     return StepResult(u, psi_ref, lifted, terms, status, joints, scale=scale, grounded=g)
+
+
+def _hold_at_limits(u_law, phi, geom, g, w_dot_d, eta, robot: RobotParams,
+                    params: ControllerParams, dt: float):
+    """:func:`apply_limits`, holding each joint that would pass its angle limit and solving
+    eq. (3) for the others (:func:`joint_velocity_held`) while they can carry the motion.
+
+    Without it, a joint pushed against its limit by η (an obstacle on that side) scales the
+    whole command to zero and keeps it there: the redundancy that would free the joint is
+    scaled away with it (seen in field B, case 1: φ_7 at −π/2 for 100 s). Returns
+    (u_law, u, status, joints): the law actually limited, the command, its status, and the
+    joints that limit it (held ones included, 1..n−1)."""
+    limits = (robot.yaw_limit, robot.yaw_speed_limit)
+    u, status, joints = apply_limits(u_law, phi, dt, *limits)
+    held = np.zeros(len(phi), dtype=bool)
+    while status is Status.JOINT_ANGLE_LIMIT and not held[joints[0] - 1]:
+        held[joints[0] - 1] = True
+        u_held = joint_velocity_held(geom.A, geom.B, g, w_dot_d, eta, params.alpha, held)
+        if u_held is None:  # the free joints cannot carry the head: keep the scaled law
+            break
+        u_law = u_held
+        u, status, joints = apply_limits(u_law, phi, dt, *limits)
+        if status is Status.OK or status is Status.JOINT_SPEED_LIMIT:
+            status = Status.JOINT_ANGLE_LIMIT  # the operator still sees a joint at its limit
+            joints = sorted(set(joints) | {int(k) + 1 for k in np.flatnonzero(held)})
+            break
+    return u_law, u, status, joints
 
 
 def _scale(u: np.ndarray, u_law: np.ndarray) -> float:

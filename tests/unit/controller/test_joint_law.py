@@ -95,3 +95,53 @@ def test_joint_step_reports_bad_input_and_singular():
     res = joint_step(straight, frozenset(), (0.05, 0.0), obstacles, ROBOT, PARAMS, 0.01)
     assert res.status is Status.SINGULAR and res.terms.det < PARAMS.det_min
     assert np.max(np.abs(res.u)) <= ROBOT.yaw_speed_limit + 1e-12  # still limited
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_held_joint_stays_and_the_others_carry_the_head(seed):
+    from controller.joint_law import joint_velocity_held
+    q, lifted, g, A, B, w_d, terms = setup(seed)
+    held = np.zeros(ROBOT.n - 1, dtype=bool)
+    held[ROBOT.n - 3] = True  # a rear joint (7): its row and the ones after keep other columns
+    u = joint_velocity_held(A, B, g, w_d, terms.eta, PARAMS.alpha, held)
+    assert u is not None and u[ROBOT.n - 3] == 0.0
+    w_dot, slip = head_velocity_from_joints(A, B, g, u)
+    np.testing.assert_allclose(w_dot, w_d, atol=1e-9)  # the head still does what was asked
+    assert np.max(np.abs(slip)) < 1e-9  # and no grounded wheel slips
+
+
+def test_a_joint_nobody_else_can_replace_is_not_held():
+    from controller.joint_law import joint_velocity_held
+    q, lifted, g, A, B, w_d, terms = setup(0)
+    g = np.ones(ROBOT.n - 1, dtype=bool)  # every wheel on the floor: no redundancy at all
+    held = np.zeros(ROBOT.n - 1, dtype=bool)
+    held[3] = True
+    assert joint_velocity_held(A, B, g, w_d, terms.eta, PARAMS.alpha, held) is None
+    g = grounded_mask([frozenset({5, 6})], ROBOT.n)[0]
+    held = np.zeros(ROBOT.n - 1, dtype=bool)
+    held[0] = True  # joint 1 alone moves wheel 2 sideways: holding it leaves that row empty
+    assert joint_velocity_held(A, B, g, w_d, terms.eta, PARAMS.alpha, held) is None
+
+
+def test_joint_at_its_limit_is_held_instead_of_stopping_the_robot():
+    # Field B, case 1 (issue 11's check): η pushed φ_7 against −π/2 and the common scale of
+    # the limits stopped the whole robot for 100 s. Here η pushes joint 7 outward at its limit.
+    from controller.model import geometry
+    from controller.step import _hold_at_limits
+    q, lifted, g, A, B, w_d, terms = setup(1)
+    q = q.copy()
+    q[3 + 6] = -ROBOT.yaw_limit + 1e-4
+    geom = geometry(q, ROBOT.l, gradients=True)
+    eta = np.zeros(ROBOT.n - 1)
+    eta[6] = 5.0  # α = −1: u = αη pushes φ_7 further negative
+    u_law = joint_velocity(geom.A, geom.B, g, w_d, eta, PARAMS.alpha)
+    assert u_law[6] < 0
+    scaled, _, _ = apply_limits(u_law, q[3:], 0.01, ROBOT.yaw_limit, ROBOT.yaw_speed_limit)
+    assert np.max(np.abs(scaled)) < 0.05 * np.max(np.abs(u_law))  # the old rule: near stop
+    law, u, status, joints = _hold_at_limits(u_law, q[3:], geom, g, w_d, eta, ROBOT, PARAMS, 0.01)
+    assert status is Status.JOINT_ANGLE_LIMIT and 7 in joints
+    assert q[9] + u[6] * 0.01 >= -ROBOT.yaw_limit - 1e-12  # it stays inside its range
+    w_dot, slip = head_velocity_from_joints(geom.A, geom.B, g, u)
+    scale = np.linalg.norm(w_dot) / np.linalg.norm(w_d)
+    assert scale > 0.5, scale  # the head keeps moving
+    assert np.max(np.abs(slip)) < 1e-9
