@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from itertools import combinations
 
-from .body import check_modes
+from .mode_check import check_modes
 from .robot import RobotParams
 
 MIN_GROUNDED = 3

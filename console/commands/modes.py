@@ -24,7 +24,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def check(robot) -> tuple[list[dict], dict]:
     """Per-mode rows and the summary for a robot."""
-    from controller.body import check_modes
+    from controller.mode_check import check_modes
     from controller.modes import full_modes, reduced_modes
 
     full = full_modes(robot.n)
@@ -87,7 +87,8 @@ def side_view(robot, path: str, modes=FIGURE_MODES) -> None:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from controller.body import check_mode, pitch_reference
+    from controller.body import pitch_reference
+    from controller.mode_check import check_mode
 
     old = np.zeros(robot.n - 1)
     old[1], old[3] = 0.1, -0.1  # the old rule for {3, 4}: ψ_2 = +δ, ψ_4 = −δ

@@ -7,10 +7,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from controller import body
 from controller.body import (
     G,
-    check_mode,
     contact,
     head_rotation,
     lift_duration,
@@ -22,6 +20,7 @@ from controller.body import (
     rest_reference,
     statics,
 )
+from controller.mode_check import check_mode, check_modes
 from controller.modes import feasible_modes, full_modes, mode_set, reduced_modes
 from controller.robot import RobotParams
 
@@ -157,7 +156,7 @@ def test_a_steep_head_rests_on_its_nose():
 def test_every_feasible_mode_lifts_exactly_its_links(n):
     robot = replace(ROBOT, n=n)
     modes = full_modes(n)
-    checks = body.check_modes(tuple(modes), robot)
+    checks = check_modes(tuple(modes), robot)
     psi = np.stack([pitch_reference(m, robot) for m in modes])
     pose = rest(psi, robot)  # all modes at once
     for k, (mode, chk) in enumerate(zip(modes, checks, strict=True)):
@@ -177,7 +176,7 @@ def test_every_feasible_mode_lifts_exactly_its_links(n):
 def test_the_modes_dropped_for_n9_are_those_whose_centre_of_gravity_is_not_supported():
     """Equal masses put the centre of gravity at link 5's centre; lifting 6..9 leaves it
     over (or behind) the last grounded wheel: those five modes tip, nothing else is lost."""
-    checks = body.check_modes(tuple(full_modes(9)), ROBOT)
+    checks = check_modes(tuple(full_modes(9)), ROBOT)
     dropped = {c.lifted for c in checks if not c.feasible}
     assert dropped == {m for m in full_modes(9) if {6, 7, 8, 9} <= m}
     assert all("tip" in c.reason for c in checks if not c.feasible)
@@ -188,7 +187,7 @@ def test_a_heavy_robot_with_weak_servos_loses_modes_to_torque():
     heavy = replace(ROBOT, link_mass=1.0)
     middle, tail = (check_mode(frozenset(m), heavy).peak_torque for m in ({5, 6}, {8, 9}))
     robot = replace(heavy, pitch_stall_torque=(middle + tail) / 2)
-    checks = body.check_modes(tuple(full_modes(9)), robot)
+    checks = check_modes(tuple(full_modes(9)), robot)
     torque = [c for c in checks if c.realizable and not c.torque_ok]
     assert torque and all("stall torque" in c.reason for c in torque)
     assert frozenset({8, 9}) in {c.lifted for c in torque}  # the cantilever
