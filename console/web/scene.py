@@ -20,7 +20,8 @@ frame is the map frame. Scene tree::
     /plan/check               the local check's chosen arc, coloured by its verdict
 
 :class:`SnakeScene` owns the handles and turns one ``ControlLoop.snapshot()`` into handle
-updates (:meth:`SnakeScene.update`); :class:`SceneUpdater` calls it from its own thread at a
+updates (:meth:`SnakeScene.update`); :mod:`console.web.scene_field` draws the field, and
+:class:`console.web.scene_runner.SceneUpdater` calls the update from its own thread at a
 fixed rate. Big arrays (map, points) are sent only when they change.
 """
 
@@ -29,10 +30,8 @@ from __future__ import annotations
 import json
 import logging
 import math
-import threading
 import time
 from collections import deque
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -40,6 +39,7 @@ from scipy.spatial.transform import Rotation
 
 from console.schema.state import LoopState, MapImage, Snapshot
 from console.web.body_view import CASTER_BALL, body_poses, heights_and_attitudes, relative, wxyz_of
+from console.web.scene_field import draw_field
 from controller.kinematics import link_angles, link_centers
 from controller.navigation.local_check import arcs
 from controller.robot import RobotParams
@@ -245,58 +245,8 @@ class SnakeScene:
         except FieldError as exc:  # the loop validated it; a replayed file may not be
             log.warning("scene: cannot draw the field: %s", exc)
             return
-        sc = self.scene
-        x0, y0, x1, y1 = (float(b) for b in fld.bounds)
         self._handles.pop("/map/grid").remove()
-        self._add("/map/grid", sc.add_grid(
-            "/map/grid", width=x1 - x0, height=y1 - y0, cell_size=0.1, section_size=1.0,
-            position=((x0 + x1) / 2, (y0 + y1) / 2, -0.002)))
-        cx, cy, size = (x0 + x1) / 2, (y0 + y1) / 2, max(x1 - x0, y1 - y0)
-        cam = self.server.initial_camera
-        cam.look_at = (cx, cy, 0.0)
-        cam.position = (cx, cy - 0.55 * size, 0.65 * size)
-        pts = np.concatenate([fld.path, np.full((len(fld.path), 1), 0.003)], axis=1)
-        self._add("/field/path", sc.add_line_segments(
-            "/field/path", points=np.stack([pts[:-1], pts[1:]], axis=1).astype(np.float32),
-            colors=(40, 170, 40), thickness=0.008))
-        gx, gy = fld.goal_center
-        self._add("/field/goal", sc.add_cylinder(
-            "/field/goal", radius=fld.goal_radius, height=0.002, color=(60, 200, 60),
-            opacity=0.35, position=(float(gx), float(gy), 0.001), cast_shadow=False,
-            receive_shadow=False))
-        for k, ob in enumerate(fld.world.obstacles):
-            # A frame per obstacle that a motion translates; the shape sits in it at t = 0.
-            frame = self._add(f"/field/obstacles/{k}", sc.add_frame(
-                f"/field/obstacles/{k}", show_axes=False))
-            self._add_obstacle(f"/field/obstacles/{k}/shape", ob)
-            if ob.motion is not None:
-                self._moving.append((frame, ob))
-
-    def _add_obstacle(self, name: str, ob: Obstacle) -> None:
-        """Draw one obstacle of :mod:`controller.world.geometry` (map frame, at t = 0)."""
-        sc, h = self.scene, ob.height
-        if ob.outline is None:  # circle
-            self._add(name, sc.add_cylinder(
-                name, radius=ob.radius, height=h, color=(170, 150, 110),
-                position=(float(ob.center[0]), float(ob.center[1]), h / 2), opacity=0.8))
-            return
-        if ob.kind in ("box", "segment"):  # a rectangle: a solid box
-            e0, e1 = ob.outline[1] - ob.outline[0], ob.outline[2] - ob.outline[1]
-            length, width = float(np.hypot(*e0)), float(np.hypot(*e1))
-            center = ob.outline.mean(axis=0)
-            color = (160, 120, 90) if ob.kind == "box" else (150, 150, 150)
-            self._add(name, sc.add_box(
-                name, color=color, dimensions=(max(length, 1e-3), max(width, 3e-3), h),
-                position=(float(center[0]), float(center[1]), h / 2),
-                wxyz=_yaw_wxyz(math.atan2(e0[1], e0[0])), opacity=0.8))
-            return
-        ring = np.concatenate([ob.outline, ob.outline[:1]])
-        lo = np.concatenate([ring, np.zeros((len(ring), 1))], axis=1)
-        hi = lo + [0.0, 0.0, h]
-        segs = np.concatenate([np.stack([lo[:-1], lo[1:]], 1), np.stack([hi[:-1], hi[1:]], 1),
-                               np.stack([lo[:-1], hi[:-1]], 1)]).astype(np.float32)
-        self._add(name, sc.add_line_segments(name, points=segs, colors=(150, 150, 150),
-                                             thickness=0.006))
+        self._moving = draw_field(self.server, fld, self._add)
 
     def _update_map(self, grid: MapImage | None) -> None:
         if grid is None or grid.image is None or grid.version == self._map_version:
@@ -475,51 +425,3 @@ class SnakeScene:
     def clear_trails(self) -> None:
         for tr in self._trail.values():
             tr.clear()
-
-
-class SceneUpdater:
-    """Calls ``scene.update(snapshot())`` at ``rate_hz`` in a daemon thread.
-
-    The thread only reads snapshots (thread-safe copies) and writes viser handles, which
-    viser queues for its own event loop: nothing here touches the control loop's state.
-    """
-
-    def __init__(self, scene: SnakeScene, snapshot: Callable[[], Snapshot | None],
-                 rate_hz: float = 15.0) -> None:
-        self.scene = scene
-        self._snapshot = snapshot
-        self._period = 1.0 / rate_hz
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-        self.frames = 0
-        self.errors = 0
-        self.frame_ms: deque[float] = deque(maxlen=200)
-        """Durations of the latest frames (ms)."""
-
-    def start(self) -> None:
-        self._thread = threading.Thread(target=self._run, name="scene-updater", daemon=True)
-        self._thread.start()
-
-    def stop(self, timeout: float = 2.0) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout)
-
-    def _run(self) -> None:
-        next_t = time.monotonic()
-        while not self._stop.is_set():
-            t0 = time.perf_counter()
-            try:
-                self.scene.update(self._snapshot())
-                self.frames += 1
-                self.frame_ms.append((time.perf_counter() - t0) * 1e3)
-            except Exception:  # keep drawing: a bad frame must not kill the view
-                self.errors += 1
-                if self.errors <= 3 or self.errors % 100 == 0:
-                    log.exception("scene update failed (%d errors)", self.errors)
-            next_t += self._period
-            delay = next_t - time.monotonic()
-            if delay < 0:
-                next_t = time.monotonic()
-                delay = 0.0
-            self._stop.wait(delay)

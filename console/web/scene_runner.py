@@ -22,13 +22,16 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from console.runtime.process import LoopGone
 from console.runtime.signals import leave_stop_to_parent
 from console.schema.ipc import ClearTrails, SceneFrame, SceneReady, SceneStatus, Stop
 from console.schema.state import MapImage, Snapshot
 from controller.robot import RobotParams
+
+if TYPE_CHECKING:
+    from .scene import SnakeScene
 
 log = logging.getLogger(__name__)
 
@@ -54,7 +57,7 @@ class ThreadScene:
     def start(self) -> None:
         import viser
 
-        from .scene import SceneUpdater, SnakeScene
+        from .scene import SnakeScene
 
         snapshot, robot, host, port, rate_hz, trail_length = self._args
         with contextlib.redirect_stdout(io.StringIO()):  # viser's banner names its raw port
@@ -89,6 +92,54 @@ class ThreadScene:
     def clear_trails(self) -> None:
         if self.scene is not None:
             self.scene.clear_trails()
+
+
+class SceneUpdater:
+    """Calls ``scene.update(snapshot())`` at ``rate_hz`` in a daemon thread.
+
+    The thread only reads snapshots (thread-safe copies) and writes viser handles, which
+    viser queues for its own event loop: nothing here touches the control loop's state.
+    """
+
+    def __init__(self, scene: SnakeScene, snapshot: Callable[[], Snapshot | None],
+                 rate_hz: float = 15.0) -> None:
+        self.scene = scene
+        self._snapshot = snapshot
+        self._period = 1.0 / rate_hz
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.frames = 0
+        self.errors = 0
+        self.frame_ms: deque[float] = deque(maxlen=200)
+        """Durations of the latest frames (ms)."""
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._run, name="scene-updater", daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout: float = 2.0) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+
+    def _run(self) -> None:
+        next_t = time.monotonic()
+        while not self._stop.is_set():
+            t0 = time.perf_counter()
+            try:
+                self.scene.update(self._snapshot())
+                self.frames += 1
+                self.frame_ms.append((time.perf_counter() - t0) * 1e3)
+            except Exception:  # keep drawing: a bad frame must not kill the view
+                self.errors += 1
+                if self.errors <= 3 or self.errors % 100 == 0:
+                    log.exception("scene update failed (%d errors)", self.errors)
+            next_t += self._period
+            delay = next_t - time.monotonic()
+            if delay < 0:
+                next_t = time.monotonic()
+                delay = 0.0
+            self._stop.wait(delay)
 
 
 def _child_main(conn: Any, robot: RobotParams, host: str, port: int, trail_length: int) -> None:
