@@ -62,11 +62,6 @@ PLAN_Z = 0.006
 CHECK_COLORS = {"clear": (0, 170, 80), "steered": (230, 160, 0), "blocked": (220, 0, 0)}
 
 
-def _yaw_wxyz(theta: float) -> tuple[float, float, float, float]:
-    """Quaternion (w, x, y, z) of a rotation by ``theta`` about map z."""
-    return (math.cos(theta / 2), 0.0, 0.0, math.sin(theta / 2))
-
-
 _WHEEL_AXES = Rotation.from_euler("X", -math.pi / 2).as_matrix()  # cylinder z -> link y
 
 

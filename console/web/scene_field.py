@@ -21,7 +21,7 @@ Add = Callable[[str, Any], Any]
 """Registers a viser handle under its scene name and returns it."""
 
 
-def _yaw_wxyz(theta: float) -> tuple[float, float, float, float]:
+def yaw_wxyz(theta: float) -> tuple[float, float, float, float]:
     """Quaternion (w, x, y, z) of a rotation by ``theta`` about map z."""
     return (math.cos(theta / 2), 0.0, 0.0, math.sin(theta / 2))
 
@@ -74,7 +74,7 @@ def draw_obstacle(sc: Any, add: Add, name: str, ob: Obstacle) -> None:
         add(name, sc.add_box(
             name, color=color, dimensions=(max(length, 1e-3), max(width, 3e-3), h),
             position=(float(center[0]), float(center[1]), h / 2),
-            wxyz=_yaw_wxyz(math.atan2(e0[1], e0[0])), opacity=0.8))
+            wxyz=yaw_wxyz(math.atan2(e0[1], e0[0])), opacity=0.8))
         return
     ring = np.concatenate([ob.outline, ob.outline[:1]])
     lo = np.concatenate([ring, np.zeros((len(ring), 1))], axis=1)
