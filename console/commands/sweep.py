@@ -29,9 +29,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from console.runtime.signals import sigterm_as_interrupt
     from console.sweep import run_sweep
     from console.sweep.spec import SpecError, load_spec, runs
     from console.sweep.store import RunStore
+
+    sigterm_as_interrupt()  # `kill` stops the workers too, as Ctrl-C does
 
     try:
         spec = load_spec(args.spec)

@@ -115,7 +115,11 @@ def run_preset(document: dict[str, Any], command: str, out: str | Path | None, w
     that sweep's columns on disk; its record is relabelled with this spec's."""
     import tempfile
 
+    from console.runtime.signals import sigterm_as_interrupt
+
     from .spec import SpecError, parse_spec
+
+    sigterm_as_interrupt()  # `kill` stops the workers too, as Ctrl-C does
 
     try:
         spec = parse_spec(document)

@@ -25,11 +25,16 @@ Result = tuple[dict[str, Any], dict[str, Any] | None, str | None]
 
 
 def run_local(todo: list[dict[str, Any]], workers: int) -> Iterator[Result]:
-    """Run ``todo`` in ``workers`` local processes."""
+    """Run ``todo`` in ``workers`` local processes.
+
+    Stopped early (Ctrl-C, SIGTERM through :func:`console.runtime.signals.sigterm_as_interrupt`,
+    an error, the caller closing the stream) it ends its workers too: a run in flight is lost
+    (the next invocation runs it again) instead of running on, unseen, to its end."""
     if not todo:
         return
     ctx = multiprocessing.get_context("spawn")
     pool = ProcessPoolExecutor(max_workers=max(1, min(workers, len(todo))), mp_context=ctx)
+    finished = False
     try:
         futures = {pool.submit(execute, cfg): cfg for cfg in todo}
         for fut in as_completed(futures):
@@ -38,8 +43,14 @@ def run_local(todo: list[dict[str, Any]], workers: int) -> Iterator[Result]:
                 yield cfg, fut.result(), None
             except Exception as exc:  # the worker died (killed, out of memory): not stored
                 yield cfg, None, f"{type(exc).__name__}: {exc}"
+        finished = True
     finally:
+        workers_alive = list((getattr(pool, "_processes", None) or {}).values())
         pool.shutdown(wait=False, cancel_futures=True)
+        if not finished:
+            for proc in workers_alive:
+                if proc.is_alive():
+                    proc.terminate()
 
 
 def ray_available() -> bool:

@@ -1,6 +1,7 @@
 """Sweeps end to end on local processes and on Ray (``ray.init`` local, 2 CPUs): results,
 resuming, a failing run, a sweep killed half way, and the same rows from both engines."""
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -113,6 +114,52 @@ def test_killed_local_sweep_resumes_only_the_missing_runs(tmp_path):
     for name, data in stored.items():  # what was done before the kill is kept as it was
         assert (tmp_path / "out" / "runs" / name).read_bytes() == data
     assert len(result.records) == 4 and all("summary" in r for r in result.records)
+
+
+def _children(pid: int) -> set[int]:
+    """The live child processes of ``pid`` (Linux /proc)."""
+    out = set()
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        with contextlib.suppress(OSError):
+            out |= {int(c) for c in (task / "children").read_text().split()}
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split(") ")[1][0] != "Z"
+    except (OSError, IndexError):
+        return False
+
+
+def test_sigterm_stops_the_sweep_and_its_workers(tmp_path):
+    # A service manager or `kill` sends SIGTERM to the sweep's process only: before, its
+    # spawn workers ran on, orphaned, to the end of their runs.
+    spec_file = tmp_path / "spec.toml"
+    spec_file.write_text(SMALL.format(duration=60))
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "console.cli", "sweep", str(spec_file),
+                             "--out", str(out), "--workers", "2"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        workers: set[int] = set()
+        while time.monotonic() < deadline and len(workers) < 2:  # the pool's two workers
+            workers = {c for c in _children(proc.pid) if "spawn_main" in
+                       Path(f"/proc/{c}/cmdline").read_bytes().decode(errors="replace")}
+            time.sleep(0.1)
+        assert len(workers) == 2, workers
+        time.sleep(3.0)  # they are in their runs now
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=60)
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and any(_alive(w) for w in workers):
+            time.sleep(0.1)
+        assert not [w for w in workers if _alive(w)], "workers outlived the sweep"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert not list((out / "runs").glob("*.json"))  # 60 s runs: none finished, none torn
 
 
 # ---- Ray -------------------------------------------------------------------------------
