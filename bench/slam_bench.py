@@ -31,7 +31,7 @@ import time
 import numpy as np
 
 from controller.slam import LaserScan, SlamConfig, SlamProcessor, match
-from controller.slam.processor import compose, relative
+from controller.slam.se2 import compose, relative
 
 N_BEAMS = 1081
 FOV = np.deg2rad(270.0)

@@ -32,7 +32,7 @@ FORMAT_DEFAULTS = {
     # up to 90° between kept scans), 120 points (361-beam scans).
     "carmen": {"resolution": 0.05, "size": 2560, "levels": 3, "laser_max_dist": 40.0,
                "search_half_width": 0.45, "restart_from_last": True,
-               "constant_velocity": True, "recovery": True,
+               "constant_velocity": True, "gap_search": True, "recovery": True,
                "recovery_window_theta_deg": 90.0, "recovery_points": 120},
     # exp2.dat: URG-04LX (4 m), 10 Hz, ~15 m × 13 m of rooms: 0.025 m cells, 2048 cells = 51 m.
     # Over half its beams read 0 (no return), too few for the heading search to be safe.

@@ -17,11 +17,9 @@ from .processor import (
     SlamConfig,
     SlamProcessor,
     SlamResult,
-    compose,
-    relative,
     valid_beams,
-    velocity_delta,
 )
+from .se2 import compose, relative, velocity_delta
 
 __all__ = [
     "BeamStats", "GridLevel", "LaserScan", "LogOddsRules", "MatchResult", "MultiResolutionMap",

@@ -125,16 +125,24 @@ def correlative_search(level: GridLevel, pooled: np.ndarray, pose_world: np.ndar
     for h in range(len(headings)):  # (T, P) gather per heading keeps memory small
         scores[h] = flat[base[h][None, :] + shift[:, None]].sum(axis=1)
     order = np.argsort(scores, axis=None)[::-1]
-    chosen: list[tuple[int, int, int]] = []
     n_off = len(offs)
-    for k in order:
-        h, t = divmod(int(k), len(shift))
-        ty, tx = divmod(t, n_off)
-        if all(abs(h - a) + abs(ty - b) + abs(tx - d) > min_separation for a, b, d in chosen):
-            chosen.append((h, ty, tx))
-            if len(chosen) == candidates:
-                break
+    nodes = ((h, *divmod(t, n_off)) for h, t in (divmod(int(k), len(shift)) for k in order))
+    chosen = [node for _, node in pick_separated(nodes, candidates, min_separation)]
     poses = np.array([[pose_world[0] + offs[tx] * res, pose_world[1] + offs[ty] * res,
                        headings[h]] for h, ty, tx in chosen])
     vals = np.array([scores[h, ty * n_off + tx] for h, ty, tx in chosen], dtype=float)
     return SearchResult(poses, vals, int(scores.size))
+
+
+def pick_separated(nodes, candidates: int, min_separation: float
+                   ) -> list[tuple[int, tuple[int, int, int]]]:
+    """The first ``candidates`` of ``nodes`` (integer (heading, y, x) steps, best first) that
+    are more than ``min_separation`` steps (L1) from every one taken before; (index, node)."""
+    chosen: list[tuple[int, tuple[int, int, int]]] = []
+    for i, (h, ty, tx) in enumerate(nodes):
+        if all(abs(h - a) + abs(ty - b) + abs(tx - d) > min_separation
+               for _, (a, b, d) in chosen):
+            chosen.append((i, (h, ty, tx)))
+            if len(chosen) == candidates:
+                break
+    return chosen

@@ -49,7 +49,7 @@ from .correlative import PooledLevel, correlative_search
 from .grid import LogOddsRules
 from .matcher import coarse_to_fine
 from .pose_graph import PoseGraph, SolveReport
-from .processor import compose, relative
+from .se2 import compose, relative
 from .submaps import SubmapCollection, SubmapConfig, overlap_fit
 
 

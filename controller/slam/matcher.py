@@ -250,7 +250,7 @@ def match(grid_map: MultiResolutionMap, pose_world: np.ndarray, points_base: np.
           search_step: float = np.deg2rad(1.0),
           prior_sigma: tuple[float, float] | None = None,
           extra_starts: list[np.ndarray] | tuple = (),
-          prior_info: np.ndarray | None = None) -> MatchResult:
+          prior_info: np.ndarray | None = None, decide_all_levels: bool = False) -> MatchResult:
     """Match a scan against all levels, coarse to fine (hector ``MapRepMultiMap::matchData``).
 
     Parameters
@@ -267,6 +267,8 @@ def match(grid_map: MultiResolutionMap, pose_world: np.ndarray, points_base: np.
         ``prior_sigma`` (e.g. the inverse of an odometry covariance).
     extra_starts : further initial guesses (e.g. the last pose when ``pose_world`` comes from
         odometry that may have glitched).
+    decide_all_levels : decide between the hypotheses by Σ(1 − M)² summed over every level
+        instead of the finest level's alone (for hypotheses far apart: ``recovery.py`` says why).
 
     Every start is refined coarse to fine; with the heading search on, so is the best coarse
     heading around it. The hypothesis with the lowest final cost on the finest level wins, so an
@@ -293,6 +295,9 @@ def match(grid_map: MultiResolutionMap, pose_world: np.ndarray, points_base: np.
             res = coarse_to_fine(grid_map, h, points_base, coarse_steps, fine_steps, prior,
                                  prior_info)
             total += res[3]
+            if decide_all_levels:  # Σ(1 − M)² over every level (recovery.decision_cost)
+                res = (*res[:4], res[4] + sum(scan_cost(lv, res[0], points_base)
+                                              for lv in grid_map.levels[1:]))
             if best is None or res[4] < best[4]:
                 best = res
     out, H, score, _, _ = best

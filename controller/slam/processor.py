@@ -24,33 +24,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..kinematics import wrap_angle
-from .correlative import PooledLevel, correlative_search
+from .correlative import PooledLevel
+from .extrapolator import PoseExtrapolator
 from .grid import LogOddsRules, MultiResolutionMap
-from .interp import interpolate
-from .matcher import MatchResult, coarse_to_fine, match, scan_cost
-
-
-def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """SE(2) composition ``a ⊕ b`` of poses (x, y, θ): b given in the frame of a."""
-    c, s = np.cos(a[2]), np.sin(a[2])
-    return np.array([a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1],
-                     float(wrap_angle(a[2] + b[2]))])
-
-
-def relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """SE(2) ``a⁻¹ ⊕ b``: pose b expressed in the frame of pose a."""
-    c, s = np.cos(a[2]), np.sin(a[2])
-    dx, dy = b[0] - a[0], b[1] - a[1]
-    return np.array([c * dx + s * dy, -s * dx + c * dy, float(wrap_angle(b[2] - a[2]))])
-
-
-def velocity_delta(v: float, omega: float, dt: float) -> np.ndarray:
-    """Motion prior (base frame) from forward speed v (m/s), yaw rate ω (rad/s) over dt (s)."""
-    th = omega * dt
-    if abs(th) < 1e-9:
-        return np.array([v * dt, 0.0, 0.0])
-    r = v / omega
-    return np.array([r * np.sin(th), r * (1.0 - np.cos(th)), th])
+from .matcher import MatchResult, match
+from .recovery import SearchSettings, gap_search, recover, scan_fit
+from .se2 import compose
 
 
 @dataclass(frozen=True)
@@ -153,8 +132,17 @@ class SlamConfig:
     restart_from_last : with a predicted guess (motion prior or constant velocity), also start a
         match from the last pose and keep the better fit (guards against odometry glitches:
         stalls, jumps, late headings, and against sudden changes of motion).
-    constant_velocity : without a motion prior, guess the last pose composed with the last
-        scan-to-scan motion (a constant-velocity model) instead of the last pose.
+    constant_velocity : without a motion prior, guess the pose extrapolated at the scan's time
+        with the last two matched poses' velocity (``extrapolator.py``; the last scan-to-scan
+        motion repeated when the scans carry no times) instead of the last pose.
+    gap_search : with ``constant_velocity`` and no pose hint or motion prior, search the
+        extrapolator's window around the guess whenever it exceeds the plain match's reach,
+        and decide between far-apart hypotheses by the cost over all levels
+        (``recovery.gap_search``; docs/slam.md, "Gaps").
+    gap_accel, gap_angular_accel : the platform's acceleration bounds, m/s² and rad/s²: the
+        window after dt s is ½·a·dt² in x and y and ½·α·dt² in θ (at most π).
+    gap_max_window_xy : cap of that window in x and y, m.
+    gap_level : map level the gap search scores (branch and bound, ``branch_bound.py``).
     center_world : world position (m) of the map centre (the first pose is the world origin).
     """
 
@@ -188,6 +176,11 @@ class SlamConfig:
     recovery_candidates: int = 4
     recovery_points: int = 200
     degenerate_ratio: float = 0.0
+    gap_search: bool = False
+    gap_accel: float = 2.0
+    gap_angular_accel: float = 6.0
+    gap_max_window_xy: float = 2.0
+    gap_level: int = 1
 
 
 @dataclass(frozen=True)
@@ -245,8 +238,16 @@ class SlamProcessor:
         self.n_scans = 0
         self.n_map_updates = 0
         self._laser = np.asarray(cfg.laser_pose_base, dtype=float)
-        self._last_delta: np.ndarray | None = None
+        self.extrapolator = PoseExtrapolator(cfg.gap_accel, cfg.gap_angular_accel,
+                                             max_window_xy=cfg.gap_max_window_xy)
+        """Constant-velocity guess and window without a motion prior (``extrapolator.py``)."""
         self._pooled = PooledLevel()
+        self.n_gap_searches = 0
+        """Scans on which the gap search ran (the extrapolator's window beyond the match's reach)."""
+        self.n_gap_replaced = 0
+        """Scans whose pose a gap-search candidate gave."""
+        self.gap_seconds: list[float] = []
+        """Process CPU time (s) of each gap search with its refinements."""
         self.n_searches = 0
         """Scans on which the correlative search ran (the match failed its fit test)."""
         self.n_recovered = 0
@@ -280,15 +281,17 @@ class SlamProcessor:
         points_base, stats = self.scan_points_base(scan)
         self.stats += stats
         self.n_scans += 1
-        predicted = False
+        predicted, gap = False, None
         if pose_hint is not None:
             guess = np.asarray(pose_hint, dtype=float)
         elif delta_base is not None:
             guess = compose(self.pose_world, np.asarray(delta_base, dtype=float))
             predicted = True
-        elif cfg.constant_velocity and self._last_delta is not None:
-            guess = compose(self.pose_world, self._last_delta)
-            predicted = True
+        elif cfg.constant_velocity and self.extrapolator.ready:
+            pred = self.extrapolator.predict(scan.timestamp)
+            guess, predicted = pred.pose_world, True
+            if cfg.gap_search and self._beyond_reach(pred.window_xy, pred.window_theta):
+                gap = pred
         else:
             guess = self.pose_world
         prior_cov = self._prior_cov(guess, delta_base, delta_cov)
@@ -302,11 +305,17 @@ class SlamProcessor:
             result = match(self.map, guess, points_base, cfg.coarse_steps, cfg.fine_steps,
                            cfg.search_half_width, cfg.search_step, None,
                            (self.pose_world,) if (cfg.restart_from_last and predicted) else (),
-                           prior_info=prior_info)
+                           prior_info=prior_info, decide_all_levels=gap is not None)
+            if gap is not None and len(points_base) >= 10:
+                result, _ = self._timed(gap_search, guess, points_base, gap.window_xy,
+                                        gap.window_theta, result, gap=True)
             fit = self.fit(result.pose_world, points_base)
             if cfg.recovery and fit < cfg.fit_min and len(points_base) >= 10:
                 searched = True
-                result, recovered = self._recover(guess, points_base, result)
+                result, recovered = self._timed(
+                    recover, guess, points_base, cfg.recovery_window_xy,
+                    np.deg2rad(cfg.recovery_window_theta_deg), result,
+                    all_levels=gap is not None)
                 fit = self.fit(result.pose_world, points_base)
             pose = result.pose_world
         info = cov = degenerate = None
@@ -314,7 +323,7 @@ class SlamProcessor:
             info, cov, degenerate, eig = self._fuse(result, prior_inv)
             if prior_cov is not None and cfg.degenerate_ratio > 0 and not recovered:
                 pose = self._remap(pose, guess, eig)
-        self._last_delta = relative(self.pose_world, pose)
+        self.extrapolator.add(scan.timestamp, pose)
         self.pose_world = pose
         updated = False
         if self._last_update_pose is None or self._moved_enough(pose):
@@ -373,46 +382,38 @@ class SlamProcessor:
 
     def fit(self, pose_world: np.ndarray, points_base: np.ndarray) -> float:
         """Fraction of the end points on occupied cells (M > 0.5) of the finest level."""
-        if len(points_base) == 0:
-            return 0.0
-        level = self.map.levels[0]
-        p = level.pose_world_to_cell(pose_world)
-        c, s = np.cos(p[2]), np.sin(p[2])
-        pts = points_base / level.resolution
-        m, _, _ = interpolate(level.prob, c * pts[:, 0] - s * pts[:, 1] + p[0],
-                              s * pts[:, 0] + c * pts[:, 1] + p[1])
-        return float(np.mean(m > 0.5))
+        return scan_fit(self.map.levels[0], pose_world, points_base)
 
-    def _recover(self, guess: np.ndarray, points_base: np.ndarray, plain: MatchResult
-                 ) -> tuple[MatchResult, bool]:
-        """Correlative search around ``guess``, each candidate refined by Gauss–Newton
-        without the prior (suspected wrong); the plain match stays unless a candidate fits
-        the finest level strictly better (lower Σ(1 − M)²) *and* passes the fit test with a
-        better fit: a scan that sees mostly new space fails the test at the right pose too,
-        and must not be moved onto old walls that happen to fit."""
+    def _beyond_reach(self, window_xy: float, window_theta: float) -> bool:
+        """The extrapolator's window exceeds the plain match's reach: one cell of the coarsest
+        level in x and y, the heading search's half width (at least 0.1 rad) in θ."""
         cfg = self.config
+        return bool(window_xy > self.map.levels[-1].resolution
+                    or window_theta > max(cfg.search_half_width, 0.1))
+
+    def _timed(self, search, guess: np.ndarray, points_base: np.ndarray, window_xy: float,
+               window_theta: float, plain: MatchResult, gap: bool = False, **kw
+               ) -> tuple[MatchResult, bool]:
+        """Run ``recovery.gap_search`` (``gap``) or ``recovery.recover`` with this map and
+        settings, count it and its CPU time; returns the chosen match and whether it replaced
+        the plain one."""
+        cfg = self.config
+        settings = SearchSettings(cfg.gap_level if gap else cfg.recovery_level,
+                                  cfg.recovery_candidates, cfg.recovery_points,
+                                  cfg.coarse_steps, cfg.fine_steps, cfg.fit_min,
+                                  branch_and_bound=gap)
         t0 = time.process_time()
+        chosen, replaced = search(self.map, self._pooled, guess, points_base, window_xy,
+                                  window_theta, plain, settings, **kw)
+        if gap:
+            self.n_gap_searches += 1
+            self.n_gap_replaced += int(replaced)
+            self.gap_seconds.append(time.process_time() - t0)
+            return chosen, replaced
         self.n_searches += 1
-        k = cfg.recovery_level % len(self.map.levels)
-        level = self.map.levels[k]
-        found = correlative_search(level, self._pooled.get(level), guess, points_base,
-                                   cfg.recovery_window_xy,
-                                   np.deg2rad(cfg.recovery_window_theta_deg),
-                                   cfg.recovery_candidates, cfg.recovery_points)
-        best, best_cost = plain, scan_cost(self.map.levels[0], plain.pose_world, points_base)
-        plain_fit = self.fit(plain.pose_world, points_base)
-        recovered = False
-        for start in found.poses_world:
-            pose, H, score, steps, cost = coarse_to_fine(self.map, start, points_base,
-                                                         cfg.coarse_steps, cfg.fine_steps,
-                                                         first_level=k)
-            fit = self.fit(pose, points_base)
-            if cost < best_cost and fit >= cfg.fit_min and fit > plain_fit:
-                pose[2] = wrap_angle(pose[2])
-                best, best_cost, recovered = MatchResult(pose, H, score, steps), cost, True
-        self.n_recovered += int(recovered)
+        self.n_recovered += int(replaced)
         self.search_seconds.append(time.process_time() - t0)
-        return best, recovered
+        return chosen, replaced
 
     def integrate(self, pose_world: np.ndarray, points_base: np.ndarray) -> None:
         """Ray-cast end points (base frame, m) seen from ``pose_world`` into the map."""

@@ -27,6 +27,7 @@ import numpy as np
 
 from .grid import GridLevel, LogOddsRules, MultiResolutionMap
 from .interp import interpolate
+from .se2 import relative
 
 
 @dataclass(frozen=True)
@@ -139,8 +140,6 @@ class SubmapCollection:
                laser_pose_base: np.ndarray) -> Submap:
         """Insert the scan of ``node`` (front-end pose ``pose_local``); returns the submap it
         went into."""
-        from .processor import relative  # processor imports nothing from here: no cycle
-
         if not self.submaps or self.submaps[-1].finished:
             self.submaps.append(Submap(node, np.asarray(pose_local, dtype=float).copy(),
                                        self.config, self.rules))

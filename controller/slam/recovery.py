@@ -1,0 +1,139 @@
+"""Matches beyond the Gauss–Newton basin: the gap search and the recovery search (docs/slam.md).
+
+One job: turn the correlative search's candidates (``correlative.py``) into a pose, and decide
+whether it replaces the plain match. Two uses, both in ``SlamProcessor.update``:
+
+* **Gap search** (``gap_search``), scan only (no pose hint, no motion prior): when the pose
+  extrapolator's window (``extrapolator.py``) is wider than what the plain match covers, the
+  window around the extrapolated pose is searched *before* any fit test, as Cartographer runs
+  its real-time correlative matcher ahead of the least-squares refinement (Hess et al., ICRA
+  2016; Olson, ICRA 2009). The candidates, refined by Gauss–Newton, compete with the plain
+  match on the **cost over all levels** (``decision_cost``).
+* **Recovery** (``recover``): a match failed its fit test; the window is searched around the
+  guess and a candidate replaces the match only if it has the lower cost *and* passes the fit
+  test with a better fit (a scan that sees mostly new space fails the test at the right pose too
+  and must not be moved onto old walls that happen to fit).
+
+Why the cost over all levels decides among hypotheses far apart. On MIT CSAIL with every 4th
+scan, in a 2 m wide corridor, 273 of 361 end points are the side walls within 2 m. The finest
+level's cells ahead along those walls have been seen only at grazing angles from the last pose
+(low M), the cells at the last pose were just mapped: Σ(1 − M)² on the finest level preferred
+the last pose (33.7) to the true pose 1 m ahead (37.7). The coarse levels' cells are large
+enough to be mapped already (0.1 m level 23.5 vs 35.2, 0.2 m level 17.2 vs 38.1), and the far
+end points, which tell the two apart, weigh more there.
+
+Poses are (x m, y m, θ rad) of the base in the map frame; end points (N, 2) in m, base frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..kinematics import wrap_angle
+from .branch_bound import branch_and_bound_search
+from .correlative import correlative_search
+from .grid import GridLevel, MultiResolutionMap
+from .interp import interpolate
+from .matcher import MatchResult, coarse_to_fine, scan_cost
+
+
+def scan_fit(level: GridLevel, pose_world: np.ndarray, points_base: np.ndarray) -> float:
+    """Fraction of the end points on occupied cells (M > 0.5) of ``level`` at ``pose_world``."""
+    if len(points_base) == 0:
+        return 0.0
+    p = level.pose_world_to_cell(pose_world)
+    c, s = np.cos(p[2]), np.sin(p[2])
+    pts = points_base / level.resolution
+    m, _, _ = interpolate(level.prob, c * pts[:, 0] - s * pts[:, 1] + p[0],
+                          s * pts[:, 0] + c * pts[:, 1] + p[1])
+    return float(np.mean(m > 0.5))
+
+
+def decision_cost(grid_map: MultiResolutionMap, pose_world: np.ndarray,
+                  points_base: np.ndarray) -> float:
+    """Σ over the levels of Σ(1 − M)² at ``pose_world``: the rule between far-apart hypotheses
+    (module docstring)."""
+    return float(sum(scan_cost(level, pose_world, points_base) for level in grid_map.levels))
+
+
+@dataclass(frozen=True)
+class SearchSettings:
+    """The correlative search and its refinement (``SlamConfig``'s recovery_* fields).
+
+    level : map level searched (cell ``res·2^level``; −1 the coarsest).
+    candidates : best coarse poses refined by Gauss–Newton.
+    points : end points (evenly thinned) scored by the search.
+    coarse_steps, fine_steps : Gauss–Newton steps per coarse level / on the finest level.
+    fit_min : the fit test's threshold (fraction of end points on occupied cells).
+    branch_and_bound : search with ``branch_bound.py`` (same candidates, fewer poses scored)
+        instead of the exhaustive ``correlative.py``.
+    """
+
+    level: int = -1
+    candidates: int = 4
+    points: int = 200
+    coarse_steps: int = 10
+    fine_steps: int = 10
+    fit_min: float = 0.5
+    branch_and_bound: bool = False
+
+
+def _candidates(grid_map: MultiResolutionMap, pooled, centre: np.ndarray,
+                points_base: np.ndarray, window_xy: float, window_theta: float,
+                s: SearchSettings):
+    """Correlative search around ``centre``, each candidate refined coarse to fine without a
+    prior; yields (pose, H, score, steps, finest-level cost)."""
+    k = s.level % len(grid_map.levels)
+    level = grid_map.levels[k]
+    search = branch_and_bound_search if s.branch_and_bound else correlative_search
+    found = search(level, pooled.get(level), centre, points_base, window_xy, window_theta,
+                   s.candidates, s.points)
+    for start in found.poses_world:
+        pose, H, score, steps, cost = coarse_to_fine(grid_map, start, points_base,
+                                                     s.coarse_steps, s.fine_steps, first_level=k)
+        pose[2] = wrap_angle(pose[2])
+        yield pose, H, score, steps, cost
+
+
+def gap_search(grid_map: MultiResolutionMap, pooled, centre: np.ndarray,
+               points_base: np.ndarray, window_xy: float, window_theta: float,
+               plain: MatchResult, s: SearchSettings) -> tuple[MatchResult, bool]:
+    """Search the extrapolator's window around ``centre``; the refined candidate with the
+    lowest ``decision_cost`` replaces ``plain`` if it is lower than the plain match's.
+    Returns (the chosen match, whether a candidate replaced the plain match)."""
+    best, best_cost = plain, decision_cost(grid_map, plain.pose_world, points_base)
+    replaced = False
+    for pose, H, score, steps, _ in _candidates(grid_map, pooled, centre, points_base,
+                                                window_xy, window_theta, s):
+        cost = decision_cost(grid_map, pose, points_base)
+        if cost < best_cost:
+            best, best_cost, replaced = MatchResult(pose, H, score, steps), cost, True
+    return best, replaced
+
+
+def recover(grid_map: MultiResolutionMap, pooled, guess: np.ndarray, points_base: np.ndarray,
+            window_xy: float, window_theta: float, plain: MatchResult, s: SearchSettings,
+            all_levels: bool = False) -> tuple[MatchResult, bool]:
+    """Recovery after a failed fit test (module docstring): search around ``guess``; a
+    candidate replaces ``plain`` only with a lower cost (the finest level's, or
+    ``decision_cost`` with ``all_levels``) and a fit ≥ ``fit_min`` above the plain match's.
+    Returns (the chosen match, whether it was replaced)."""
+    finest = grid_map.levels[0]
+
+    def cost_of(pose: np.ndarray, fine_cost: float | None = None) -> float:
+        if all_levels:
+            return decision_cost(grid_map, pose, points_base)
+        return scan_cost(finest, pose, points_base) if fine_cost is None else fine_cost
+
+    best, best_cost = plain, cost_of(plain.pose_world)
+    plain_fit = scan_fit(finest, plain.pose_world, points_base)
+    recovered = False
+    for pose, H, score, steps, fine_cost in _candidates(grid_map, pooled, guess, points_base,
+                                                        window_xy, window_theta, s):
+        cost = cost_of(pose, fine_cost)
+        fit = scan_fit(finest, pose, points_base)
+        if cost < best_cost and fit >= s.fit_min and fit > plain_fit:
+            best, best_cost, recovered = MatchResult(pose, H, score, steps), cost, True
+    return best, recovered
