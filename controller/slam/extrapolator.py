@@ -5,23 +5,26 @@ time with a constant body-frame velocity, and bound how far the truth can be fro
 prediction. The idea is Cartographer's ``PoseExtrapolator`` (Hess et al., ICRA 2016): the
 velocity is estimated from the poses the matcher produced, not from a sensor; our own code.
 
-* **Velocity.** The body-frame twist (v_x, v_y, ω) of the SE(2) motion between the last two
-  poses, divided by their time difference: a constant twist over dt is the motion
-  ``exp(dt · twist)`` (``twist_motion``), the same arc the robot drove, scaled to the new gap.
-  Without usable times (a scan time not after the last, or timestamps all 0) the last motion
-  is repeated as it was (the old constant-velocity guess).
-* **Window.** With a bounded acceleration ``a`` (m/s²) and angular acceleration ``α`` (rad/s²)
-  the truth after dt lies within ½·a·dt² (m) and ½·α·dt² (rad) of the constant-velocity
-  prediction; the window is that, floored and capped (``window``). At a dense scan rate the
-  window is a few centimetres and the plain Gauss–Newton match covers it; over a gap it grows
-  quadratically and the correlative search has to cover it (``processor``).
+* **Velocity.** The body twist of the SE(2) motion between the last two poses (``se2``'s
+  logarithm), per scan period, applied for the periods since the last pose (the exponential:
+  the same arc, longer or shorter). A laser scans at a fixed period; the log's times jitter
+  around it (MIT CSAIL: 0.207–0.222 s for 0.210 s), so a gap is counted in whole periods,
+  n = max(1, round(dt / T)), T the median of the recent time steps. With no scans missing the
+  guess is the last motion repeated exactly; after k missing scans it is (k + 1) times that
+  motion along the arc. Without usable times (timestamps 0 or not increasing) n = 1.
+* **Window.** With bounded acceleration ``a`` (m/s²) and angular acceleration ``α`` (rad/s²)
+  the truth after dt s lies within ½·a·dt² (m) and ½·α·dt² (rad) of the constant-velocity
+  prediction; the window is that, capped (``window``). At a dense scan rate it is a few
+  centimetres and the plain Gauss–Newton match covers it; over a gap it grows quadratically
+  and the correlative search has to cover it (``processor``, ``recovery.gap_search``).
 
 Poses are (x m, y m, θ rad) of the base in the map frame; times are the scans' own, in s.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections import deque
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -48,22 +51,24 @@ class PoseExtrapolator:
     """Constant-velocity extrapolation from the last two matched poses (module docstring).
 
     accel, angular_accel : the platform's acceleration bounds (m/s², rad/s²) setting the window.
-    min_window_xy, min_window_theta : the window's floor (m, rad).
-    max_window_xy, max_window_theta : its cap (m, rad; θ at most π).
+    max_window_xy, max_window_theta : caps of the window (m, rad; θ at most π).
+    period_samples : time steps whose median is the scan period T.
     """
 
     accel: float = 2.0
-    angular_accel: float = 8.0
-    min_window_xy: float = 0.0
-    min_window_theta: float = 0.0
+    angular_accel: float = 6.0
     max_window_xy: float = 2.0
     max_window_theta: float = np.pi
-
-    def __post_init__(self) -> None:
-        self._poses: list[tuple[float, np.ndarray]] = []
+    period_samples: int = 15
+    _poses: list = field(default_factory=list, init=False, repr=False)
+    _steps: deque = field(default_factory=deque, init=False, repr=False)
 
     def add(self, t: float, pose_world: np.ndarray) -> None:
-        """Record a matched pose at scan time ``t`` (s); only the last two are kept."""
+        """Record the matched pose of the scan at time ``t`` (s); the last two are kept."""
+        if self._poses and t > self._poses[-1][0]:
+            self._steps.append(t - self._poses[-1][0])
+            while len(self._steps) > self.period_samples:
+                self._steps.popleft()
         self._poses = [*self._poses[-1:], (float(t), np.asarray(pose_world, float).copy())]
 
     @property
@@ -71,20 +76,24 @@ class PoseExtrapolator:
         """Two poses recorded: a velocity can be estimated."""
         return len(self._poses) == 2
 
+    def periods(self, dt: float) -> int:
+        """Whole scan periods in a time step of ``dt`` s (1 without a period or a positive dt)."""
+        if dt <= 0 or not self._steps:
+            return 1
+        return max(1, int(round(dt / float(np.median(self._steps)))))
+
     def predict(self, t: float) -> Prediction:
         """The pose at scan time ``t`` (s) and its window; needs ``ready``."""
         (t0, p0), (t1, p1) = self._poses
         delta = relative(p0, p1)
-        dt_prev, dt = t1 - t0, t - t1
-        if dt_prev > 0 and dt > 0:
-            step = twist_motion(motion_twist(delta) * (dt / dt_prev))
-        else:  # no usable times: repeat the last motion
-            step, dt = delta, 0.0
-        return Prediction(compose(p1, step), dt, *self.window(dt))
+        n_prev, n = self.periods(t1 - t0), self.periods(t - t1)
+        if n != n_prev:
+            delta = twist_motion(motion_twist(delta) * (n / n_prev))
+        dt = max(t - t1, 0.0)
+        return Prediction(compose(p1, delta), dt, *self.window(dt))
 
     def window(self, dt: float) -> tuple[float, float]:
         """Half widths (m, rad) of where the truth can be after ``dt`` s: ½·a·dt², ½·α·dt²."""
-        xy = min(max(0.5 * self.accel * dt * dt, self.min_window_xy), self.max_window_xy)
-        th = min(max(0.5 * self.angular_accel * dt * dt, self.min_window_theta),
-                 self.max_window_theta, np.pi)
+        xy = min(0.5 * self.accel * dt * dt, self.max_window_xy)
+        th = min(0.5 * self.angular_accel * dt * dt, self.max_window_theta, np.pi)
         return xy, th

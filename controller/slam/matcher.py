@@ -215,6 +215,15 @@ def scan_cost(level: GridLevel, pose_world: np.ndarray, points_base: np.ndarray)
                       _cells(points_base, level.resolution))[0]
 
 
+def decision_cost(grid_map: MultiResolutionMap, pose_world: np.ndarray,
+                  points_base: np.ndarray) -> float:
+    """Σ(1 − M)² at ``pose_world`` summed over the coarse levels (all but the finest; the
+    finest alone when there is one level): the rule between far-apart hypotheses
+    (``recovery.py`` says why)."""
+    levels = grid_map.levels[1:] or grid_map.levels
+    return float(sum(scan_cost(level, pose_world, points_base) for level in levels))
+
+
 def search_rotation(level: GridLevel, pose_world: np.ndarray, points_base: np.ndarray,
                     half_width: float, step: float, sigma_theta: float = 0.0) -> np.ndarray:
     """Best heading of ``pose_world`` among ``θ + k·step``, ``|k·step| ≤ half_width`` (rad).
@@ -267,8 +276,9 @@ def match(grid_map: MultiResolutionMap, pose_world: np.ndarray, points_base: np.
         ``prior_sigma`` (e.g. the inverse of an odometry covariance).
     extra_starts : further initial guesses (e.g. the last pose when ``pose_world`` comes from
         odometry that may have glitched).
-    decide_all_levels : decide between the hypotheses by Σ(1 − M)² summed over every level
-        instead of the finest level's alone (for hypotheses far apart: ``recovery.py`` says why).
+    decide_all_levels : decide between the hypotheses by ``decision_cost`` (Σ(1 − M)² over the
+        coarse levels) instead of the finest level's cost (for hypotheses far apart:
+        ``recovery.py`` says why).
 
     Every start is refined coarse to fine; with the heading search on, so is the best coarse
     heading around it. The hypothesis with the lowest final cost on the finest level wins, so an
@@ -295,9 +305,8 @@ def match(grid_map: MultiResolutionMap, pose_world: np.ndarray, points_base: np.
             res = coarse_to_fine(grid_map, h, points_base, coarse_steps, fine_steps, prior,
                                  prior_info)
             total += res[3]
-            if decide_all_levels:  # Σ(1 − M)² over every level (recovery.decision_cost)
-                res = (*res[:4], res[4] + sum(scan_cost(lv, res[0], points_base)
-                                              for lv in grid_map.levels[1:]))
+            if decide_all_levels:
+                res = (*res[:4], decision_cost(grid_map, res[0], points_base))
             if best is None or res[4] < best[4]:
                 best = res
     out, H, score, _, _ = best

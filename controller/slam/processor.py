@@ -143,6 +143,7 @@ class SlamConfig:
         window after dt s is ½·a·dt² in x and y and ½·α·dt² in θ (at most π).
     gap_max_window_xy : cap of that window in x and y, m.
     gap_level : map level the gap search scores (branch and bound, ``branch_bound.py``).
+    gap_candidates : its best poses refined by Gauss–Newton (wide windows hold look-alikes).
     center_world : world position (m) of the map centre (the first pose is the world origin).
     """
 
@@ -181,6 +182,7 @@ class SlamConfig:
     gap_angular_accel: float = 6.0
     gap_max_window_xy: float = 2.0
     gap_level: int = 1
+    gap_candidates: int = 8
 
 
 @dataclass(frozen=True)
@@ -399,7 +401,8 @@ class SlamProcessor:
         the plain one."""
         cfg = self.config
         settings = SearchSettings(cfg.gap_level if gap else cfg.recovery_level,
-                                  cfg.recovery_candidates, cfg.recovery_points,
+                                  cfg.gap_candidates if gap else cfg.recovery_candidates,
+                                  cfg.recovery_points,
                                   cfg.coarse_steps, cfg.fine_steps, cfg.fit_min,
                                   branch_and_bound=gap)
         t0 = time.process_time()

@@ -36,7 +36,7 @@ from .branch_bound import branch_and_bound_search
 from .correlative import correlative_search
 from .grid import GridLevel, MultiResolutionMap
 from .interp import interpolate
-from .matcher import MatchResult, coarse_to_fine, scan_cost
+from .matcher import MatchResult, coarse_to_fine, decision_cost, scan_cost
 
 
 def scan_fit(level: GridLevel, pose_world: np.ndarray, points_base: np.ndarray) -> float:
@@ -49,13 +49,6 @@ def scan_fit(level: GridLevel, pose_world: np.ndarray, points_base: np.ndarray) 
     m, _, _ = interpolate(level.prob, c * pts[:, 0] - s * pts[:, 1] + p[0],
                           s * pts[:, 0] + c * pts[:, 1] + p[1])
     return float(np.mean(m > 0.5))
-
-
-def decision_cost(grid_map: MultiResolutionMap, pose_world: np.ndarray,
-                  points_base: np.ndarray) -> float:
-    """Σ over the levels of Σ(1 − M)² at ``pose_world``: the rule between far-apart hypotheses
-    (module docstring)."""
-    return float(sum(scan_cost(level, pose_world, points_base) for level in grid_map.levels))
 
 
 @dataclass(frozen=True)
@@ -84,7 +77,7 @@ def _candidates(grid_map: MultiResolutionMap, pooled, centre: np.ndarray,
                 points_base: np.ndarray, window_xy: float, window_theta: float,
                 s: SearchSettings):
     """Correlative search around ``centre``, each candidate refined coarse to fine without a
-    prior; yields (pose, H, score, steps, finest-level cost)."""
+    prior; yields (pose, H, score, steps, finest-level cost), θ unwrapped."""
     k = s.level % len(grid_map.levels)
     level = grid_map.levels[k]
     search = branch_and_bound_search if s.branch_and_bound else correlative_search
@@ -93,7 +86,6 @@ def _candidates(grid_map: MultiResolutionMap, pooled, centre: np.ndarray,
     for start in found.poses_world:
         pose, H, score, steps, cost = coarse_to_fine(grid_map, start, points_base,
                                                      s.coarse_steps, s.fine_steps, first_level=k)
-        pose[2] = wrap_angle(pose[2])
         yield pose, H, score, steps, cost
 
 
@@ -109,6 +101,7 @@ def gap_search(grid_map: MultiResolutionMap, pooled, centre: np.ndarray,
                                                 window_xy, window_theta, s):
         cost = decision_cost(grid_map, pose, points_base)
         if cost < best_cost:
+            pose[2] = wrap_angle(pose[2])
             best, best_cost, replaced = MatchResult(pose, H, score, steps), cost, True
     return best, replaced
 
@@ -135,5 +128,6 @@ def recover(grid_map: MultiResolutionMap, pooled, guess: np.ndarray, points_base
         cost = cost_of(pose, fine_cost)
         fit = scan_fit(finest, pose, points_base)
         if cost < best_cost and fit >= s.fit_min and fit > plain_fit:
+            pose[2] = wrap_angle(pose[2])
             best, best_cost, recovered = MatchResult(pose, H, score, steps), cost, True
     return best, recovered

@@ -44,5 +44,10 @@ def twist_motion(twist: np.ndarray) -> np.ndarray:
 
 
 def velocity_delta(v: float, omega: float, dt: float) -> np.ndarray:
-    """Motion prior (base frame) from forward speed v (m/s), yaw rate ω (rad/s) over dt (s)."""
-    return twist_motion(np.array([v * dt, 0.0, omega * dt]))
+    """Motion prior (base frame) from forward speed v (m/s), yaw rate ω (rad/s) over dt (s):
+    the arc of ``twist_motion((v·dt, 0, ω·dt))``, written out."""
+    th = omega * dt
+    if abs(th) < 1e-9:
+        return np.array([v * dt, 0.0, 0.0])
+    r = v / omega
+    return np.array([r * np.sin(th), r * (1.0 - np.cos(th)), th])
