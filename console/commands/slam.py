@@ -29,7 +29,9 @@ FORMAT_DEFAULTS = {
     # turns: 0.05 m cells, 2560 cells = 128 m (the start is the map centre), heading search
     # ±0.45 rad, constant-velocity guess without odometry, and a second start from the last pose.
     # The recovery search on a failed fit test: ±90° (with every 4th scan only the robot turns
-    # up to 90° between kept scans), 120 points (361-beam scans).
+    # up to 90° between kept scans), 120 points (361-beam scans). The gap search (scan only,
+    # when the extrapolator's window outgrows the match: a gap of ≥ 2 scans here) with the
+    # SlamConfig defaults (2 m/s², 6 rad/s², level 1 = 0.1 m, 8 candidates; docs/slam.md "Gaps").
     "carmen": {"resolution": 0.05, "size": 2560, "levels": 3, "laser_max_dist": 40.0,
                "search_half_width": 0.45, "restart_from_last": True,
                "constant_velocity": True, "gap_search": True, "recovery": True,
@@ -158,6 +160,16 @@ def run(records, config, use_odometry: bool, progress=None, loop=None):
     return times, poses, proc
 
 
+def _cpu(seconds: list[float]) -> str:
+    """", median … ms, max … ms CPU a search" of a list of CPU times in s ("" when empty)."""
+    import numpy as np
+
+    if not seconds:
+        return ""
+    ms = 1000 * np.asarray(seconds)
+    return f", median {np.median(ms):.1f} ms, max {ms.max():.1f} ms CPU a search"
+
+
 def loop_summary(loop) -> str:
     """One line: submaps, constraints, loops, searches and solves with their CPU costs."""
     import numpy as np
@@ -235,11 +247,10 @@ def main(args: argparse.Namespace) -> int:
     st = proc.stats
     log(f"slam: {proc.n_map_updates} map updates; beams used {st.used}/{st.total}, dropped: "
         f"nan {st.nan}, inf {st.inf}, zero {st.zero}, short {st.too_short}, long {st.too_long}")
-    search_ms = 1000 * np.asarray(proc.search_seconds)
     print(f"{len(records)} scans (every {args.every}), {1000 * elapsed / max(len(records), 1):.2f} "
-          f"ms/scan; recovery search on {proc.n_searches} scans ({proc.n_recovered} replaced the "
-          f"match), " + (f"median {np.median(search_ms):.1f} ms, max {search_ms.max():.1f} ms a "
-                         "search" if len(search_ms) else "no search"))
+          f"ms/scan; gap search on {proc.n_gap_searches} scans ({proc.n_gap_replaced} from its "
+          f"candidates){_cpu(proc.gap_seconds)}; recovery search on {proc.n_searches} scans "
+          f"({proc.n_recovered} replaced the match){_cpu(proc.search_seconds)}")
     if loop is not None:
         print(loop_summary(loop))
     if args.out:

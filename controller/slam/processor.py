@@ -292,7 +292,8 @@ class SlamProcessor:
         elif cfg.constant_velocity and self.extrapolator.ready:
             pred = self.extrapolator.predict(scan.timestamp)
             guess, predicted = pred.pose_world, True
-            if cfg.gap_search and self._beyond_reach(pred.window_xy, pred.window_theta):
+            if cfg.gap_search and self._beyond_reach(pred.window_xy, pred.window_theta,
+                                                     points_base):
                 gap = pred
         else:
             guess = self.pose_world
@@ -386,12 +387,19 @@ class SlamProcessor:
         """Fraction of the end points on occupied cells (M > 0.5) of the finest level."""
         return scan_fit(self.map.levels[0], pose_world, points_base)
 
-    def _beyond_reach(self, window_xy: float, window_theta: float) -> bool:
-        """The extrapolator's window exceeds the plain match's reach: one cell of the coarsest
-        level in x and y, the heading search's half width (at least 0.1 rad) in θ."""
+    def _beyond_reach(self, window_xy: float, window_theta: float,
+                      points_base: np.ndarray) -> bool:
+        """The extrapolator's window exceeds the plain match's reach: one cell c of the coarsest
+        level in x and y; in θ the heading search's half width, or c / d₉₀ without it (the
+        turn that moves the 90th-percentile end point by one coarse cell)."""
         cfg = self.config
-        return bool(window_xy > self.map.levels[-1].resolution
-                    or window_theta > max(cfg.search_half_width, 0.1))
+        c = self.map.levels[-1].resolution
+        if window_xy > c:
+            return True
+        if len(points_base) == 0:
+            return False
+        d90 = float(np.percentile(np.hypot(points_base[:, 0], points_base[:, 1]), 90))
+        return bool(window_theta > max(cfg.search_half_width, c / max(d90, c)))
 
     def _timed(self, search, guess: np.ndarray, points_base: np.ndarray, window_xy: float,
                window_theta: float, plain: MatchResult, gap: bool = False, **kw

@@ -1,0 +1,159 @@
+"""Gaps between scans, scan only (controller/slam): the pose extrapolator on a synthetic
+constant-velocity track, the branch-and-bound search against the exhaustive one, and a jump
+beyond the recovery window that the gap search recovers (docs/slam.md, "Gaps")."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_slam_unit import room_scan
+
+from controller.slam import LaserScan, SlamConfig, SlamProcessor, compose, relative
+from controller.slam.branch_bound import branch_and_bound_search, max_grids
+from controller.slam.correlative import PooledLevel, correlative_search
+from controller.slam.extrapolator import PoseExtrapolator
+from controller.slam.se2 import motion_twist, twist_motion, velocity_delta
+
+PERIOD = 0.1  # s
+
+
+def test_twist_exponential_and_logarithm_are_inverse():
+    for d in ([0.3, -0.1, 0.0], [0.8, 0.2, 1.2], [-0.2, 0.5, -2.9], [0.0, 0.0, 0.7]):
+        d = np.array(d)
+        assert twist_motion(motion_twist(d)) == pytest.approx(d, abs=1e-12)
+    # a forward speed and yaw rate: the same arc as velocity_delta
+    assert twist_motion([0.5 * 0.8, 0.0, 0.4 * 0.8]) == pytest.approx(velocity_delta(0.5, 0.4, 0.8))
+
+
+def _arc(n: int, v=0.6, omega=0.5, start=(1.0, -2.0, 0.3)):
+    """Poses of a constant twist at the scan times k·PERIOD, k = 0 … n − 1."""
+    step = velocity_delta(v, omega, PERIOD)
+    poses = [np.array(start)]
+    for _ in range(n - 1):
+        poses.append(compose(poses[-1], step))
+    return poses
+
+
+def test_extrapolator_predicts_a_constant_velocity_track_and_counts_missing_scans():
+    poses = _arc(12)
+    ex = PoseExtrapolator(accel=2.0, angular_accel=6.0)
+    assert not ex.ready
+    for k in range(8):
+        ex.add(k * PERIOD, poses[k])
+    assert ex.ready
+    nxt = ex.predict(8 * PERIOD)
+    assert nxt.pose_world == pytest.approx(poses[8], abs=1e-9)
+    # three scans missing: four periods along the same arc, not a straight line
+    gap = ex.predict(11 * PERIOD)
+    assert gap.pose_world == pytest.approx(poses[11], abs=1e-9)
+    assert np.hypot(*(compose(poses[7], 4 * relative(poses[7], poses[8]))[:2]
+                      - poses[11][:2])) > 0.01
+    # the window grows as ½·a·dt²: a few cm after one period, wide after four
+    assert nxt.window_xy == pytest.approx(0.5 * 2.0 * PERIOD ** 2)
+    assert nxt.window_theta == pytest.approx(0.5 * 6.0 * PERIOD ** 2)
+    assert gap.window_xy == pytest.approx(0.5 * 2.0 * (4 * PERIOD) ** 2)
+    assert ex.window(10.0) == (2.0, np.pi)                    # capped
+
+
+def test_extrapolator_with_jittered_times_and_without_times():
+    poses = _arc(10)
+    rng = np.random.default_rng(3)
+    ex = PoseExtrapolator()
+    t = np.arange(10) * PERIOD + rng.uniform(-0.007, 0.007, 10)   # the logger's jitter
+    for k in range(9):
+        ex.add(t[k], poses[k])
+    # the jitter is not motion: the last motion is repeated as it was
+    assert ex.predict(t[9]).pose_world == pytest.approx(compose(poses[8], relative(poses[7],
+                                                                                    poses[8])))
+    ex0 = PoseExtrapolator()
+    for k in range(3):
+        ex0.add(0.0, poses[k])                                 # scans without times
+    p = ex0.predict(0.0)
+    assert p.pose_world == pytest.approx(poses[3]) and p.window_xy == 0.0
+
+
+def test_max_grids_bound_every_block():
+    rng = np.random.default_rng(0)
+    g = rng.random((37, 45)).astype(np.float32)
+    grids = max_grids(g, 3)
+    for d, P in enumerate(grids):
+        w = 1 << d
+        for y, x in ((0, 0), (5, 7), (36, 44), (30, 40)):
+            assert P[y, x] == g[y:y + w, x:x + w].max()
+
+
+def _room(cfg: SlamConfig, start) -> SlamProcessor:
+    p = SlamProcessor(cfg, initial_pose_world=tuple(start))
+    p.update(room_scan(start))
+    return p
+
+
+def test_branch_and_bound_finds_the_exhaustive_search_best_scoring_fewer_poses():
+    start = np.array([-1.0, -0.5, 0.1])
+    target = compose(start, np.array([1.0, 0.6, 1.4]))
+    p = _room(SlamConfig(resolution=0.05, size=256), start)
+    pts, _ = p.scan_points_base(room_scan(target))
+    for k in (0, 1):
+        level = p.map.levels[k]
+        pooled = PooledLevel().get(level)
+        ex = correlative_search(level, pooled, start, pts, 1.5, np.pi, candidates=4)
+        bb = branch_and_bound_search(level, pooled, start, pts, 1.5, np.pi, candidates=4)
+        assert bb.scores[0] == pytest.approx(ex.scores[0], rel=1e-5)
+        assert bb.poses_world[0] == pytest.approx(ex.poses_world[0], abs=1e-9)
+        assert bb.evaluated < ex.evaluated / 3
+        d = np.hypot(*(bb.poses_world[0, :2] - target[:2]))
+        assert d < 2 * level.resolution and abs(relative(target, bb.poses_world[0])[2]) < 0.05
+
+
+def _drive_then_jump(gap_search: bool):
+    """Scan only, 10 Hz: 0.03 m a scan straight ahead, then 15 scans missing (1.6 s) during
+    which the robot drove 1.5 m and turned 100°: over 1 m and 90° from the constant-velocity
+    guess, beyond the recovery window (±1 m, ±45°)."""
+    cfg = SlamConfig(resolution=0.05, size=256, constant_velocity=True, recovery=True,
+                     gap_search=gap_search)
+    pose = np.array([-1.5, -0.8, 0.2])
+    p = _room(cfg, pose)
+    t = 0.0
+    for _ in range(5):
+        pose, t = compose(pose, np.array([0.03, 0.0, 0.0])), t + PERIOD
+        scan = room_scan(pose)
+        p.update(LaserScan(scan.ranges, scan.angles, scan.range_max, t))
+    truth = compose(pose, np.array([1.5 * np.cos(0.6), 1.5 * np.sin(0.6), np.deg2rad(100.0)]))
+    scan = room_scan(truth)
+    guess = p.extrapolator.predict(t + 16 * PERIOD).pose_world
+    res = p.update(LaserScan(scan.ranges, scan.angles, scan.range_max, t + 16 * PERIOD))
+    return p, res, truth, guess
+
+
+def test_gap_search_recovers_a_jump_beyond_the_recovery_window():
+    p, res, truth, guess = _drive_then_jump(gap_search=True)
+    off = relative(truth, guess)
+    assert np.hypot(*off[:2]) > 1.0 and abs(off[2]) > np.deg2rad(90)
+    assert p.n_gap_searches == 1 and p.n_gap_replaced == 1
+    err = relative(truth, res.pose_world)
+    assert np.hypot(*err[:2]) < 0.03 and abs(err[2]) < np.deg2rad(1.0)
+    assert res.fit >= p.config.fit_min and not res.searched
+
+
+def test_without_the_gap_search_the_same_jump_is_lost():
+    p, res, truth, _ = _drive_then_jump(gap_search=False)
+    assert p.n_gap_searches == 0
+    err = relative(truth, res.pose_world)
+    assert np.hypot(*err[:2]) > 0.1 or abs(err[2]) > np.deg2rad(5.0)
+
+
+def test_no_gap_search_at_the_dense_rate_or_with_a_motion_prior():
+    cfg = SlamConfig(resolution=0.05, size=256, constant_velocity=True, gap_search=True)
+    pose = np.array([-1.5, -0.8, 0.2])
+    p = _room(cfg, pose)
+    for k in range(1, 6):
+        pose = compose(pose, np.array([0.03, 0.0, 0.01]))
+        scan = room_scan(pose)
+        p.update(LaserScan(scan.ranges, scan.angles, scan.range_max, k * PERIOD))
+    assert p.n_gap_searches == 0                  # window 1 cm, 0.03 rad: within reach
+    # with a motion prior the extrapolator is not used, whatever the gap
+    pose = compose(pose, np.array([0.05, 0.0, 0.0]))
+    scan = room_scan(pose)
+    p.update(LaserScan(scan.ranges, scan.angles, scan.range_max, 20.0),
+             delta_base=np.array([0.05, 0.0, 0.0]))
+    assert p.n_gap_searches == 0
