@@ -18,7 +18,13 @@ prior in information form, fit test, remapping, map update) against ``slam_scan_
 ``slam_recovery_ms`` is one correlative recovery search with its refinements after a 0.8 m /
 40° jump without a prior, with how often each matcher lands within 5 cm / 2°;
 ``slam_every4_error_m`` is the mean relation error on the first 800 MIT CSAIL scans with every
-4th kept (the CLI's settings with and without recovery; None without ../shared/data).
+4th kept (the CLI's settings, with and without the gap search; None without ../shared/data).
+
+The gap search's figures (docs/slam.md, "Gaps"): ``slam_every1_update_cpu_ms``, one update on
+MIT CSAIL every scan with the CLI's settings, beside ``slam_every1_baseline_cpu_ms``, the same
+without the gap search (the per-scan path before it); ``slam_gap_bb_ms``, the branch-and-bound
+search of the extrapolator's window on MIT every 4th scan, beside ``slam_gap_exhaustive_ms``,
+every pose of the same window scored, and how often both found the same best pose.
 
 Times are wall clock (``slam_scan_cpu_ms``: the match in process CPU time, which is what to
 read on a machine shared with other jobs). ``python -m bench.slam_bench`` prints the figures.
@@ -209,6 +215,8 @@ def bench_slam(quick: bool = False) -> dict:
     out |= bench_update(proc, poses, scans, repeat)
     out |= bench_recovery(proc, poses, scans, angles, segs, rng, 5 if quick else 15)
     out |= bench_every4(300 if quick else 800)
+    out |= bench_every1(100 if quick else 400)
+    out |= bench_gap_search(200 if quick else 400, 5 if quick else 20)
     return out
 
 
@@ -285,32 +293,101 @@ def bench_recovery(proc: SlamProcessor, poses, scans, angles, segs, rng, n: int)
             "slam_recovery_baseline_success": f"{figures['baseline'][0]}/{n}"}
 
 
-def bench_every4(n_scans: int) -> dict:
-    """MIT CSAIL, the first ``n_scans`` scans, every 4th kept: mean relation error (m) over
-    the relations inside that stretch, the CLI's settings vs the same without recovery."""
+def _mit():
+    """MIT CSAIL's records and relations, or None without ../shared/data."""
     from pathlib import Path
 
-    from console.commands.slam import FORMAT_DEFAULTS
-    from controller.slam import relation_error
     from controller.slam.logs import find_shared_logs, read_carmen, read_relations
 
     data = find_shared_logs(Path(__file__).parents[1]) or Path("../shared/data/slam")
     clf = data / "mit-csail.clf"
     if not clf.exists():
+        return None
+    return read_carmen(clf), read_relations(data / "mit-csail.relations")
+
+
+def _cli_config(**changes) -> SlamConfig:
+    from console.commands.slam import FORMAT_DEFAULTS
+
+    return SlamConfig(**{**FORMAT_DEFAULTS["carmen"], **changes})
+
+
+def bench_every4(n_scans: int) -> dict:
+    """MIT CSAIL, the first ``n_scans`` scans, every 4th kept: mean relation error (m) over
+    the relations inside that stretch, the CLI's settings vs the same without the gap search
+    (the settings before it: constant-velocity guess, heading search, recovery)."""
+    from controller.slam import relation_error
+
+    mit = _mit()
+    if mit is None:
         return {"slam_every4_error_m": None, "slam_every4_baseline_error_m": None}
-    records = read_carmen(clf)[:n_scans]
-    rel = read_relations(data / "mit-csail.relations")
+    records, rel = mit
+    records = records[:n_scans]
     t_end = records[-1].timestamp
     rel = rel[(rel[:, 0] <= t_end) & (rel[:, 1] <= t_end)]
     out = {}
-    for key, recovery in (("slam_every4_error_m", True), ("slam_every4_baseline_error_m", False)):
-        cfg = SlamConfig(**{**FORMAT_DEFAULTS["carmen"], "recovery": recovery})
-        p = SlamProcessor(cfg)
+    for key, gap in (("slam_every4_error_m", True), ("slam_every4_baseline_error_m", False)):
+        p = SlamProcessor(_cli_config(gap_search=gap))
         kept = records[::4]
         poses = np.array([p.update(r.scan).pose_world for r in kept])
         err = relation_error(np.array([r.timestamp for r in kept]), poses, rel, interpolate=True)
         out[key] = round(err.trans_mean, 4)
     return out
+
+
+def bench_every1(n_scans: int) -> dict:
+    """MIT CSAIL, the first ``n_scans`` scans, every scan: median CPU time of one update with
+    the CLI's settings (``slam_every1_update_cpu_ms``) vs the same without the gap search
+    (``slam_every1_baseline_cpu_ms``, the per-scan path before it), same scans, same run."""
+    mit = _mit()
+    if mit is None:
+        return {"slam_every1_update_cpu_ms": None, "slam_every1_baseline_cpu_ms": None}
+    records = mit[0][:n_scans]
+    out = {}
+    for key, gap in (("slam_every1_update_cpu_ms", True), ("slam_every1_baseline_cpu_ms", False)):
+        p = SlamProcessor(_cli_config(gap_search=gap))
+        cpu = []
+        for r in records:
+            c0 = time.process_time()
+            p.update(r.scan)
+            cpu.append(time.process_time() - c0)
+        out[key] = round(_median_ms(cpu[1:]), 3)
+    return out
+
+
+def bench_gap_search(n_scans: int, n_timed: int) -> dict:
+    """MIT CSAIL every 4th scan (the CLI's settings) over the first ``n_scans`` scans; on the
+    next ``n_timed`` kept scans the gap search's window (the extrapolator's, on level 1) is
+    searched by branch and bound (``slam_gap_bb_ms``) and exhaustively
+    (``slam_gap_exhaustive_ms``), CPU medians, with how often both give the same best pose."""
+    from controller.slam.branch_bound import branch_and_bound_search
+    from controller.slam.correlative import PooledLevel, correlative_search
+
+    mit = _mit()
+    if mit is None:
+        return {"slam_gap_bb_ms": None, "slam_gap_exhaustive_ms": None}
+    records = mit[0][:n_scans + 4 * n_timed:4]
+    cfg = _cli_config()
+    p = SlamProcessor(cfg)
+    pooled = PooledLevel()
+    bb, ex, same = [], [], 0
+    for k, r in enumerate(records):
+        if k >= len(records) - n_timed and p.extrapolator.ready:
+            pred = p.extrapolator.predict(r.scan.timestamp)
+            pts, _ = p.scan_points_base(r.scan)
+            level = p.map.levels[cfg.gap_level]
+            grid = pooled.get(level)
+            found = []
+            for fn, times in ((branch_and_bound_search, bb), (correlative_search, ex)):
+                c0 = time.process_time()
+                found.append(fn(level, grid, pred.pose_world, pts, pred.window_xy,
+                                pred.window_theta, cfg.gap_candidates, cfg.recovery_points))
+                times.append(time.process_time() - c0)
+            same += int(np.allclose(found[0].poses_world[0], found[1].poses_world[0]))
+        p.update(r.scan)
+    return {"slam_gap_bb_ms": round(_median_ms(bb), 2),
+            "slam_gap_exhaustive_ms": round(_median_ms(ex), 2),
+            "slam_gap_same_best": f"{same}/{len(bb)}"}
 
 
 if __name__ == "__main__":
