@@ -159,7 +159,7 @@ def test_every_k_keeps_every_kth_scan_and_reports_recoveries(tmp_path):
     assert rc == 0
     summary, last = stdout.strip().splitlines()[-2:]
     assert summary.startswith("100 scans (every 4)") and "ms/scan" in summary
-    assert "recovery search on" in summary
+    assert "recovery search on" in summary and "gap search on" in summary
     data = np.loadtxt(traj)
     recs = read_carmen(DATA / "mit-csail.clf")
     assert data[:, 0] == pytest.approx([r.timestamp for r in recs[:400:4]])
@@ -168,6 +168,22 @@ def test_every_k_keeps_every_kth_scan_and_reports_recoveries(tmp_path):
     err = relation_error(data[:, 0], data[:, 1:], rel, interpolate=True)
     assert f"{err.trans_mean:.4f}" in last and f"({len(rel)} relations" in last
     assert len(rel) > 50 and np.isfinite(err.trans_mean)
+    assert err.trans_mean < 0.05                       # measured 0.035 (issue 12's target)
+
+
+@needs_data
+def test_every_8_on_a_slice_of_mit_csail_holds_with_the_gap_search(tmp_path):
+    """``--every 8 --limit 400`` (50 scans kept, 1.7 s and up to 2 m / 160° between them),
+    scan only: the gap search keeps the relation error under 0.1 m (measured 0.067 m; without
+    it, ``--set gap_search=0``, 0.44 m, max 7.2 m), and it ran on the kept scans."""
+    rc, stdout = _run_cli(DATA / "mit-csail.clf", tmp_path, "--limit", "400", "--every", "8",
+                          "--relations", str(DATA / "mit-csail.relations"))
+    assert rc == 0
+    summary, last = stdout.strip().splitlines()[-2:]
+    searched = int(summary.split("gap search on ")[1].split(" scans")[0])
+    assert searched >= 40
+    mean = float(last.split()[1])
+    assert last.startswith("translation") and mean < 0.1
 
 
 @needs_data
