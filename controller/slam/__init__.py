@@ -2,11 +2,15 @@
 
 Modules, one job each: ``grid`` (log-odds cell rules, multi-resolution grids, ray casting),
 ``interp`` (bilinear occupancy and gradient), ``matcher`` (Gauss–Newton, coarse to fine),
-``processor`` (``SlamProcessor.update(scan, pose_hint)``), ``logs`` (log readers, the only file
+``processor`` (``SlamProcessor.update(scan, pose_hint)``) with ``config`` (``SlamConfig``),
+``se2`` (pose algebra); beyond the Gauss–Newton basin: ``extrapolator`` (the guess and window
+without a prior), ``correlative`` and ``branch_bound`` (window searches), ``recovery`` (the gap
+and recovery searches' decisions); ``logs`` (log readers, the only file
 I/O), ``metrics`` (the Freiburg relation error); loop closure behind the matcher:
 ``submaps``, ``pose_graph``, ``loop_closure`` (``LoopCloser``; docs/slam.md, "Loop closure").
 """
 
+from .config import SlamConfig
 from .grid import GridLevel, LogOddsRules, MultiResolutionMap
 from .interp import interpolate
 from .matcher import MatchResult, match
@@ -14,7 +18,6 @@ from .metrics import RelationError, relation_error, relation_errors
 from .processor import (
     BeamStats,
     LaserScan,
-    SlamConfig,
     SlamProcessor,
     SlamResult,
     valid_beams,

@@ -6,9 +6,13 @@ One job: hector's ``HectorSlamProcessor::update(dataContainer, poseHintWorld)``.
    ``laser_max_dist`` / the sensor's maximum), counting each reason (``BeamStats``);
 2. take the initial guess: ``pose_hint`` if given, else the last pose composed with the motion
    prior ``delta_base`` (odometry delta or commanded velocity × dt) if given, else (with
-   ``constant_velocity``) with the last scan-to-scan motion, else the last pose;
+   ``constant_velocity``) the pose extrapolated at the scan's time (``extrapolator.py``),
+   else the last pose;
 3. match the scan to the map coarse to fine (``matcher.match``; optionally with the heading
    search, the motion-prior term and a second start from the last pose, see ``SlamConfig``);
+   scan only, with ``gap_search``, when the extrapolator's window is beyond the match's reach,
+   also search that window by branch and bound (``recovery.gap_search``); with ``recovery``,
+   a match that fails the fit test runs the recovery search (``recovery.recover``);
 4. if the matched pose is more than ``update_distance`` m or ``update_angle`` rad from the pose of
    the last map update (or this is the first scan), ray-cast the scan into every level.
 
@@ -24,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..kinematics import wrap_angle
+from .config import SlamConfig
 from .correlative import PooledLevel
 from .extrapolator import PoseExtrapolator
 from .grid import LogOddsRules, MultiResolutionMap
@@ -91,98 +96,6 @@ def valid_beams(ranges: np.ndarray, min_dist: float, max_dist: float
                       zero=int(is_zero.sum()), too_short=int(short.sum()),
                       too_long=int(long_.sum()), used=int(ok.sum()))
     return ok, stats
-
-
-@dataclass(frozen=True)
-class SlamConfig:
-    """SLAM parameters (defaults: hector_mapping's, except ``laser_min_dist``; see docs/slam.md).
-
-    resolution : finest cell size, m (hector 0.025).
-    size : cells per side of the finest level (hector 1024, i.e. a 25.6 m square).
-    levels : resolution levels, cell size ``resolution · 2^i`` (hector 3).
-    update_distance, update_angle : map update thresholds, m and rad (hector 0.4 / 0.9).
-    laser_min_dist : shorter beams are dropped, m (hector 0.4; ours 0.1, see docs/slam.md).
-    laser_max_dist : longer beams are dropped, m (hector 30); the scan's range_max also applies.
-    laser_pose_base : (x m, y m, θ rad) of the laser in the base frame.
-    p_free, p_occ : cell update probabilities (docs/design.md §5: 0.4 / 0.9).
-    coarse_steps, fine_steps : Gauss–Newton steps per coarse level / on the finest level
-        (hector uses 1 + 3 and 1 + 5 fixed steps; ours stop early when converged).
-    search_half_width, search_step : heading search before matching, rad (0 = off).
-    prior_sigma_xy, prior_sigma_theta : m, rad; when both > 0 and a motion prior
-        (``delta_base``) is given without its own covariance (``delta_cov``), the prior's
-        covariance is diag(σ_xy², σ_xy², σ_θ²) (0 = off, pure hector).
-    scan_sigma : standard deviation of a beam's residual 1 − M: the scan's information is
-        H / scan_sigma² (H the Gauss–Newton Hessian, m and rad), the scale at which it meets
-        the prior's covariance in information form.
-    prior_floor_xy, prior_floor_theta : m, rad, added in quadrature to the prior's standard
-        deviations (a prior never pins the pose exactly).
-    recovery : run the correlative search (``correlative.py``) when the match fails the fit test.
-    fit_min : fit test: the match passes when at least this fraction of its end points lies on
-        occupied cells (M > 0.5) of the finest level.
-    recovery_window_xy, recovery_window_theta_deg : half widths of the search window, m and
-        degrees, around the predicted pose.
-    recovery_level : map level searched (−1 = the coarsest).
-    recovery_candidates : best coarse poses refined by Gauss–Newton.
-    recovery_points : end points (evenly thinned) scored by the search.
-    degenerate_ratio : with a prior, directions whose scan information is below this fraction
-        of the largest (eigenvalues of H/σ², rotation at a 1 m lever) are taken from the
-        prior alone (solution remapping, Zhang, Kaess and Singh, ICRA 2016): the scan's
-        information there is an artefact (grazing beams, cell discretisation), and weighing it
-        against the prior would let it drag the pose (0 = plain information form).
-    restart_from_last : with a predicted guess (motion prior or constant velocity), also start a
-        match from the last pose and keep the better fit (guards against odometry glitches:
-        stalls, jumps, late headings, and against sudden changes of motion).
-    constant_velocity : without a motion prior, guess the pose extrapolated at the scan's time
-        with the last two matched poses' velocity (``extrapolator.py``; the last scan-to-scan
-        motion repeated when the scans carry no times) instead of the last pose.
-    gap_search : with ``constant_velocity`` and no pose hint or motion prior, search the
-        extrapolator's window around the guess whenever it exceeds the plain match's reach,
-        and decide between far-apart hypotheses by the cost over all levels
-        (``recovery.gap_search``; docs/slam.md, "Gaps").
-    gap_accel, gap_angular_accel : the platform's acceleration bounds, m/s² and rad/s²: the
-        window after dt s is ½·a·dt² in x and y and ½·α·dt² in θ (at most π).
-    gap_max_window_xy : cap of that window in x and y, m.
-    gap_level : map level the gap search scores (branch and bound, ``branch_bound.py``).
-    gap_candidates : its best poses refined by Gauss–Newton (wide windows hold look-alikes).
-    center_world : world position (m) of the map centre (the first pose is the world origin).
-    """
-
-    resolution: float = 0.025
-    size: int = 1024
-    levels: int = 3
-    update_distance: float = 0.4
-    update_angle: float = 0.9
-    laser_min_dist: float = 0.1
-    laser_max_dist: float = 30.0
-    laser_pose_base: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    p_free: float = 0.4
-    p_occ: float = 0.9
-    coarse_steps: int = 10
-    fine_steps: int = 10
-    search_half_width: float = 0.0
-    search_step: float = 0.0175
-    prior_sigma_xy: float = 0.0
-    prior_sigma_theta: float = 0.0
-    restart_from_last: bool = False
-    constant_velocity: bool = False
-    center_world: tuple[float, float] = (0.0, 0.0)
-    scan_sigma: float = 0.3
-    prior_floor_xy: float = 2e-4
-    prior_floor_theta: float = 2e-4
-    recovery: bool = False
-    fit_min: float = 0.5
-    recovery_window_xy: float = 1.0
-    recovery_window_theta_deg: float = 45.0
-    recovery_level: int = -1
-    recovery_candidates: int = 4
-    recovery_points: int = 200
-    degenerate_ratio: float = 0.0
-    gap_search: bool = False
-    gap_accel: float = 2.0
-    gap_angular_accel: float = 6.0
-    gap_max_window_xy: float = 2.0
-    gap_level: int = 1
-    gap_candidates: int = 8
 
 
 @dataclass(frozen=True)
