@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .correlative import SearchResult, pick_separated
+from .correlative import SearchResult, pick_separated, window_lookups
 from .grid import GridLevel
 
 
@@ -83,47 +83,21 @@ def branch_and_bound_search(level: GridLevel, pooled: np.ndarray, pose_world: np
                             keep: int = 16, min_separation: float = 2.0) -> SearchResult:
     """The best poses of the window around ``pose_world`` on ``level`` (module docstring).
 
-    Parameters
-    ----------
-    level : the map level searched (cell size ``level.resolution`` m).
-    pooled : that level's max-pooled gain (``PooledLevel.get(level)``), same shape.
-    pose_world : centre of the window (x m, y m, θ rad).
-    points_base : scan end points in the base frame (m), shape (N, 2).
-    window_xy, window_theta : half widths of the window (m, rad).
-    candidates : poses returned, at least ``min_separation`` leaf steps apart.
-    max_points : points kept (evenly thinned) for scoring.
+    The arguments up to ``max_points`` and ``min_separation`` are ``correlative_search``'s
+    (the same window, points and score); in addition:
+
     depth : D, the coarsest max grid (root nodes span 2^D × 2^D cells).
     keep : the threshold is the ``keep``-th best leaf of the first dives: every leaf at least
         as good is found (the exact best ``keep``), and the candidates are picked from them.
     """
     pose_world = np.asarray(pose_world, dtype=float)
-    pts = np.asarray(points_base, dtype=float)
-    if len(pts) == 0:
+    # lookups at offsets −n_xy … n_xy + 2^D − 1: a node's block reaches 2^D − 1 beyond it
+    win = window_lookups(level, pooled, pose_world, points_base, window_xy, window_theta,
+                         max_points, 1 << depth)
+    if win is None:
         return SearchResult(pose_world[None].copy(), np.zeros(1), 0)
-    if len(pts) > max_points:
-        pts = pts[np.linspace(0, len(pts) - 1, max_points).astype(int)]
-    res = level.resolution
-    d90 = max(float(np.percentile(np.hypot(pts[:, 0], pts[:, 1]), 90)), 2.0 * res)
-    dth = res / d90
-    n_th = int(np.ceil(min(window_theta, np.pi) / dth))
-    headings = pose_world[2] + dth * np.arange(-n_th, n_th + 1)
-    n_xy = int(np.ceil(window_xy / res))
-    c, s = np.cos(headings)[:, None], np.sin(headings)[:, None]
-    centre = level.pose_world_to_cell(pose_world)
-    ix = np.floor((c * pts[:, 0] - s * pts[:, 1]) / res + centre[0] + 0.5).astype(np.int64)
-    iy = np.floor((s * pts[:, 0] + c * pts[:, 1]) / res + centre[1] + 0.5).astype(np.int64)
-    # a window of the pooled level holding every lookup (offsets −n_xy … n_xy + 2^D); zero
-    # outside the map
-    span = (1 << depth) + 1
-    lo_x, hi_x = ix.min() - n_xy - 1, ix.max() + n_xy + span
-    lo_y, hi_y = iy.min() - n_xy - 1, iy.max() + n_xy + span
-    sub = np.zeros((hi_y - lo_y, hi_x - lo_x), dtype=np.float32)
-    ny, nx = pooled.shape
-    gx0, gx1, gy0, gy1 = max(lo_x, 0), min(hi_x, nx), max(lo_y, 0), min(hi_y, ny)
-    if gx0 < gx1 and gy0 < gy1:
-        sub[gy0 - lo_y:gy1 - lo_y, gx0 - lo_x:gx1 - lo_x] = pooled[gy0:gy1, gx0:gx1]
-    width = sub.shape[1]
-    score = _Scorer(max_grids(sub, depth), (iy - lo_y) * width + (ix - lo_x), width)
+    headings, res, n_xy, sub, base = win
+    score = _Scorer(max_grids(sub, depth), base, sub.shape[1])
     # root nodes: every heading × offsets −n_xy, −n_xy + 2^D, … ≤ n_xy
     offs = np.arange(-n_xy, n_xy + 1, 1 << depth)
     H, X, Y = np.meshgrid(np.arange(len(headings)), offs, offs, indexing="ij")

@@ -87,38 +87,13 @@ def correlative_search(level: GridLevel, pooled: np.ndarray, pose_world: np.ndar
         are skipped.
     """
     pose_world = np.asarray(pose_world, dtype=float)
-    pts = np.asarray(points_base, dtype=float)
-    if len(pts) == 0:
+    win = window_lookups(level, pooled, pose_world, points_base, window_xy, window_theta,
+                         max_points, 1)
+    if win is None:
         return SearchResult(pose_world[None].copy(), np.zeros(1), 0)
-    if len(pts) > max_points:
-        pts = pts[np.linspace(0, len(pts) - 1, max_points).astype(int)]
-    res = level.resolution
-    ranges = np.hypot(pts[:, 0], pts[:, 1])
-    d90 = max(float(np.percentile(ranges, 90)), 2.0 * res)
-    dth = res / d90
-    n_th = int(np.ceil(window_theta / dth))
-    headings = pose_world[2] + dth * np.arange(-n_th, n_th + 1)
-    n_xy = int(np.ceil(window_xy / res))
+    headings, res, n_xy, sub, base = win
     offs = np.arange(-n_xy, n_xy + 1)
-    # rotated points in cells, relative to the window centre: (H, P)
-    c, s = np.cos(headings)[:, None], np.sin(headings)[:, None]
-    centre = level.pose_world_to_cell(pose_world)
-    px = (c * pts[:, 0] - s * pts[:, 1]) / res + centre[0]
-    py = (s * pts[:, 0] + c * pts[:, 1]) / res + centre[1]
-    ix = np.floor(px + 0.5).astype(np.int64)
-    iy = np.floor(py + 0.5).astype(np.int64)
-    ny, nx = pooled.shape
-    # pad so that every shifted lookup stays inside: out-of-grid reads are zero
-    pad = n_xy + 1
-    lo_x, hi_x = ix.min() - pad, ix.max() + pad + 1
-    lo_y, hi_y = iy.min() - pad, iy.max() + pad + 1
-    sub = np.zeros((hi_y - lo_y, hi_x - lo_x), dtype=np.float32)
-    gx0, gx1 = max(lo_x, 0), min(hi_x, nx)
-    gy0, gy1 = max(lo_y, 0), min(hi_y, ny)
-    if gx0 < gx1 and gy0 < gy1:
-        sub[gy0 - lo_y:gy1 - lo_y, gx0 - lo_x:gx1 - lo_x] = pooled[gy0:gy1, gx0:gx1]
     w = sub.shape[1]
-    base = (iy - lo_y) * w + (ix - lo_x)  # (H, P)
     shift = (offs[:, None] * w + offs[None, :]).ravel()  # (T,) dy rows, dx columns
     flat = sub.ravel()
     scores = np.empty((len(headings), len(shift)), dtype=np.float32)
@@ -132,6 +107,47 @@ def correlative_search(level: GridLevel, pooled: np.ndarray, pose_world: np.ndar
                        headings[h]] for h, ty, tx in chosen])
     vals = np.array([scores[h, ty * n_off + tx] for h, ty, tx in chosen], dtype=float)
     return SearchResult(poses, vals, int(scores.size))
+
+
+def window_lookups(level: GridLevel, pooled: np.ndarray, pose_world: np.ndarray,
+                   points_base: np.ndarray, window_xy: float, window_theta: float,
+                   max_points: int, reach: int):
+    """What a window search looks up: (headings (H,) rad, cell size m, n_xy (the translation
+    half width in cells), ``sub`` (a crop of ``pooled`` holding every lookup at offsets
+    −n_xy … n_xy + ``reach`` − 1 cells, zero outside the map), ``base`` (H, P) the flat index
+    in ``sub`` of each heading's points at offset (0, 0)); None without points. The points are
+    thinned evenly to ``max_points``; headings step by δθ = c / d₉₀ over ±min(window_theta, π).
+    """
+    pts = np.asarray(points_base, dtype=float)
+    if len(pts) == 0:
+        return None
+    if len(pts) > max_points:
+        pts = pts[np.linspace(0, len(pts) - 1, max_points).astype(int)]
+    res = level.resolution
+    ranges = np.hypot(pts[:, 0], pts[:, 1])
+    d90 = max(float(np.percentile(ranges, 90)), 2.0 * res)
+    dth = res / d90
+    n_th = int(np.ceil(min(window_theta, np.pi) / dth))
+    headings = pose_world[2] + dth * np.arange(-n_th, n_th + 1)
+    n_xy = int(np.ceil(window_xy / res))
+    # rotated points in cells, relative to the window centre: (H, P)
+    c, s = np.cos(headings)[:, None], np.sin(headings)[:, None]
+    centre = level.pose_world_to_cell(pose_world)
+    px = (c * pts[:, 0] - s * pts[:, 1]) / res + centre[0]
+    py = (s * pts[:, 0] + c * pts[:, 1]) / res + centre[1]
+    ix = np.floor(px + 0.5).astype(np.int64)
+    iy = np.floor(py + 0.5).astype(np.int64)
+    ny, nx = pooled.shape
+    # pad so that every shifted lookup stays inside: out-of-grid reads are zero
+    lo_x, hi_x = ix.min() - n_xy - 1, ix.max() + n_xy + 1 + reach
+    lo_y, hi_y = iy.min() - n_xy - 1, iy.max() + n_xy + 1 + reach
+    sub = np.zeros((hi_y - lo_y, hi_x - lo_x), dtype=np.float32)
+    gx0, gx1 = max(lo_x, 0), min(hi_x, nx)
+    gy0, gy1 = max(lo_y, 0), min(hi_y, ny)
+    if gx0 < gx1 and gy0 < gy1:
+        sub[gy0 - lo_y:gy1 - lo_y, gx0 - lo_x:gx1 - lo_x] = pooled[gy0:gy1, gx0:gx1]
+    base = (iy - lo_y) * sub.shape[1] + (ix - lo_x)
+    return headings, res, n_xy, sub, base
 
 
 def pick_separated(nodes, candidates: int, min_separation: float

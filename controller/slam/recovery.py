@@ -53,16 +53,11 @@ def scan_fit(level: GridLevel, pose_world: np.ndarray, points_base: np.ndarray) 
 
 @dataclass(frozen=True)
 class SearchSettings:
-    """The correlative search and its refinement (``SlamConfig``'s recovery_* fields).
-
-    level : map level searched (cell ``res·2^level``; −1 the coarsest).
-    candidates : best coarse poses refined by Gauss–Newton.
-    points : end points (evenly thinned) scored by the search.
-    coarse_steps, fine_steps : Gauss–Newton steps per coarse level / on the finest level.
-    fit_min : the fit test's threshold (fraction of end points on occupied cells).
-    branch_and_bound : search with ``branch_bound.py`` (same candidates, fewer poses scored)
-        instead of the exhaustive ``correlative.py``.
-    """
+    """A search and its refinement, taken from ``SlamConfig`` by the processor: ``level``
+    (recovery_level or gap_level), ``candidates`` (recovery_ or gap_candidates), ``points``
+    (recovery_points), the Gauss–Newton steps and ``fit_min`` as there; ``branch_and_bound``
+    searches with ``branch_bound.py`` (the same candidates, fewer poses scored) instead of the
+    exhaustive ``correlative.py``."""
 
     level: int = -1
     candidates: int = 4
