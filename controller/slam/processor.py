@@ -6,9 +6,13 @@ One job: hector's ``HectorSlamProcessor::update(dataContainer, poseHintWorld)``.
    ``laser_max_dist`` / the sensor's maximum), counting each reason (``BeamStats``);
 2. take the initial guess: ``pose_hint`` if given, else the last pose composed with the motion
    prior ``delta_base`` (odometry delta or commanded velocity × dt) if given, else (with
-   ``constant_velocity``) with the last scan-to-scan motion, else the last pose;
+   ``constant_velocity``) the pose extrapolated at the scan's time (``extrapolator.py``),
+   else the last pose;
 3. match the scan to the map coarse to fine (``matcher.match``; optionally with the heading
    search, the motion-prior term and a second start from the last pose, see ``SlamConfig``);
+   scan only, with ``gap_search``, when the extrapolator's window is beyond the match's reach,
+   also search that window by branch and bound (``recovery.gap_search``); with ``recovery``,
+   a match that fails the fit test runs the recovery search (``recovery.recover``);
 4. if the matched pose is more than ``update_distance`` m or ``update_angle`` rad from the pose of
    the last map update (or this is the first scan), ray-cast the scan into every level.
 
@@ -24,33 +28,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..kinematics import wrap_angle
-from .correlative import PooledLevel, correlative_search
+from .config import SlamConfig
+from .correlative import PooledLevel
+from .extrapolator import PoseExtrapolator
 from .grid import LogOddsRules, MultiResolutionMap
-from .interp import interpolate
-from .matcher import MatchResult, coarse_to_fine, match, scan_cost
-
-
-def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """SE(2) composition ``a ⊕ b`` of poses (x, y, θ): b given in the frame of a."""
-    c, s = np.cos(a[2]), np.sin(a[2])
-    return np.array([a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1],
-                     float(wrap_angle(a[2] + b[2]))])
-
-
-def relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """SE(2) ``a⁻¹ ⊕ b``: pose b expressed in the frame of pose a."""
-    c, s = np.cos(a[2]), np.sin(a[2])
-    dx, dy = b[0] - a[0], b[1] - a[1]
-    return np.array([c * dx + s * dy, -s * dx + c * dy, float(wrap_angle(b[2] - a[2]))])
-
-
-def velocity_delta(v: float, omega: float, dt: float) -> np.ndarray:
-    """Motion prior (base frame) from forward speed v (m/s), yaw rate ω (rad/s) over dt (s)."""
-    th = omega * dt
-    if abs(th) < 1e-9:
-        return np.array([v * dt, 0.0, 0.0])
-    r = v / omega
-    return np.array([r * np.sin(th), r * (1.0 - np.cos(th)), th])
+from .matcher import MatchResult, match
+from .recovery import SearchSettings, gap_search, recover, scan_fit
+from .se2 import compose
 
 
 @dataclass(frozen=True)
@@ -115,82 +99,6 @@ def valid_beams(ranges: np.ndarray, min_dist: float, max_dist: float
 
 
 @dataclass(frozen=True)
-class SlamConfig:
-    """SLAM parameters (defaults: hector_mapping's, except ``laser_min_dist``; see docs/slam.md).
-
-    resolution : finest cell size, m (hector 0.025).
-    size : cells per side of the finest level (hector 1024, i.e. a 25.6 m square).
-    levels : resolution levels, cell size ``resolution · 2^i`` (hector 3).
-    update_distance, update_angle : map update thresholds, m and rad (hector 0.4 / 0.9).
-    laser_min_dist : shorter beams are dropped, m (hector 0.4; ours 0.1, see docs/slam.md).
-    laser_max_dist : longer beams are dropped, m (hector 30); the scan's range_max also applies.
-    laser_pose_base : (x m, y m, θ rad) of the laser in the base frame.
-    p_free, p_occ : cell update probabilities (docs/design.md §5: 0.4 / 0.9).
-    coarse_steps, fine_steps : Gauss–Newton steps per coarse level / on the finest level
-        (hector uses 1 + 3 and 1 + 5 fixed steps; ours stop early when converged).
-    search_half_width, search_step : heading search before matching, rad (0 = off).
-    prior_sigma_xy, prior_sigma_theta : m, rad; when both > 0 and a motion prior
-        (``delta_base``) is given without its own covariance (``delta_cov``), the prior's
-        covariance is diag(σ_xy², σ_xy², σ_θ²) (0 = off, pure hector).
-    scan_sigma : standard deviation of a beam's residual 1 − M: the scan's information is
-        H / scan_sigma² (H the Gauss–Newton Hessian, m and rad), the scale at which it meets
-        the prior's covariance in information form.
-    prior_floor_xy, prior_floor_theta : m, rad, added in quadrature to the prior's standard
-        deviations (a prior never pins the pose exactly).
-    recovery : run the correlative search (``correlative.py``) when the match fails the fit test.
-    fit_min : fit test: the match passes when at least this fraction of its end points lies on
-        occupied cells (M > 0.5) of the finest level.
-    recovery_window_xy, recovery_window_theta_deg : half widths of the search window, m and
-        degrees, around the predicted pose.
-    recovery_level : map level searched (−1 = the coarsest).
-    recovery_candidates : best coarse poses refined by Gauss–Newton.
-    recovery_points : end points (evenly thinned) scored by the search.
-    degenerate_ratio : with a prior, directions whose scan information is below this fraction
-        of the largest (eigenvalues of H/σ², rotation at a 1 m lever) are taken from the
-        prior alone (solution remapping, Zhang, Kaess and Singh, ICRA 2016): the scan's
-        information there is an artefact (grazing beams, cell discretisation), and weighing it
-        against the prior would let it drag the pose (0 = plain information form).
-    restart_from_last : with a predicted guess (motion prior or constant velocity), also start a
-        match from the last pose and keep the better fit (guards against odometry glitches:
-        stalls, jumps, late headings, and against sudden changes of motion).
-    constant_velocity : without a motion prior, guess the last pose composed with the last
-        scan-to-scan motion (a constant-velocity model) instead of the last pose.
-    center_world : world position (m) of the map centre (the first pose is the world origin).
-    """
-
-    resolution: float = 0.025
-    size: int = 1024
-    levels: int = 3
-    update_distance: float = 0.4
-    update_angle: float = 0.9
-    laser_min_dist: float = 0.1
-    laser_max_dist: float = 30.0
-    laser_pose_base: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    p_free: float = 0.4
-    p_occ: float = 0.9
-    coarse_steps: int = 10
-    fine_steps: int = 10
-    search_half_width: float = 0.0
-    search_step: float = 0.0175
-    prior_sigma_xy: float = 0.0
-    prior_sigma_theta: float = 0.0
-    restart_from_last: bool = False
-    constant_velocity: bool = False
-    center_world: tuple[float, float] = (0.0, 0.0)
-    scan_sigma: float = 0.3
-    prior_floor_xy: float = 2e-4
-    prior_floor_theta: float = 2e-4
-    recovery: bool = False
-    fit_min: float = 0.5
-    recovery_window_xy: float = 1.0
-    recovery_window_theta_deg: float = 45.0
-    recovery_level: int = -1
-    recovery_candidates: int = 4
-    recovery_points: int = 200
-    degenerate_ratio: float = 0.0
-
-
-@dataclass(frozen=True)
 class Degeneracy:
     """The least-constrained direction of a scan match: the smallest eigenvalue of the scan's
     information H / scan_sigma² (1/m², rotation taken at a 1 m lever) and its unit
@@ -245,8 +153,16 @@ class SlamProcessor:
         self.n_scans = 0
         self.n_map_updates = 0
         self._laser = np.asarray(cfg.laser_pose_base, dtype=float)
-        self._last_delta: np.ndarray | None = None
+        self.extrapolator = PoseExtrapolator(cfg.gap_accel, cfg.gap_angular_accel,
+                                             max_window_xy=cfg.gap_max_window_xy)
+        """Constant-velocity guess and window without a motion prior (``extrapolator.py``)."""
         self._pooled = PooledLevel()
+        self.n_gap_searches = 0
+        """Scans on which the gap search ran (the extrapolator's window beyond the match's reach)."""
+        self.n_gap_replaced = 0
+        """Scans whose pose a gap-search candidate gave."""
+        self.gap_seconds: list[float] = []
+        """Process CPU time (s) of each gap search with its refinements."""
         self.n_searches = 0
         """Scans on which the correlative search ran (the match failed its fit test)."""
         self.n_recovered = 0
@@ -280,15 +196,18 @@ class SlamProcessor:
         points_base, stats = self.scan_points_base(scan)
         self.stats += stats
         self.n_scans += 1
-        predicted = False
+        predicted, gap = False, None
         if pose_hint is not None:
             guess = np.asarray(pose_hint, dtype=float)
         elif delta_base is not None:
             guess = compose(self.pose_world, np.asarray(delta_base, dtype=float))
             predicted = True
-        elif cfg.constant_velocity and self._last_delta is not None:
-            guess = compose(self.pose_world, self._last_delta)
-            predicted = True
+        elif cfg.constant_velocity and self.extrapolator.ready:
+            pred = self.extrapolator.predict(scan.timestamp)
+            guess, predicted = pred.pose_world, True
+            if cfg.gap_search and self._beyond_reach(pred.window_xy, pred.window_theta,
+                                                     points_base):
+                gap = pred
         else:
             guess = self.pose_world
         prior_cov = self._prior_cov(guess, delta_base, delta_cov)
@@ -302,11 +221,17 @@ class SlamProcessor:
             result = match(self.map, guess, points_base, cfg.coarse_steps, cfg.fine_steps,
                            cfg.search_half_width, cfg.search_step, None,
                            (self.pose_world,) if (cfg.restart_from_last and predicted) else (),
-                           prior_info=prior_info)
+                           prior_info=prior_info, decide_all_levels=gap is not None)
+            if gap is not None and len(points_base) >= 10:
+                result, _ = self._timed(gap_search, guess, points_base, gap.window_xy,
+                                        gap.window_theta, result, gap=True)
             fit = self.fit(result.pose_world, points_base)
             if cfg.recovery and fit < cfg.fit_min and len(points_base) >= 10:
                 searched = True
-                result, recovered = self._recover(guess, points_base, result)
+                result, recovered = self._timed(
+                    recover, guess, points_base, cfg.recovery_window_xy,
+                    np.deg2rad(cfg.recovery_window_theta_deg), result,
+                    all_levels=gap is not None)
                 fit = self.fit(result.pose_world, points_base)
             pose = result.pose_world
         info = cov = degenerate = None
@@ -314,7 +239,7 @@ class SlamProcessor:
             info, cov, degenerate, eig = self._fuse(result, prior_inv)
             if prior_cov is not None and cfg.degenerate_ratio > 0 and not recovered:
                 pose = self._remap(pose, guess, eig)
-        self._last_delta = relative(self.pose_world, pose)
+        self.extrapolator.add(scan.timestamp, pose)
         self.pose_world = pose
         updated = False
         if self._last_update_pose is None or self._moved_enough(pose):
@@ -373,46 +298,46 @@ class SlamProcessor:
 
     def fit(self, pose_world: np.ndarray, points_base: np.ndarray) -> float:
         """Fraction of the end points on occupied cells (M > 0.5) of the finest level."""
-        if len(points_base) == 0:
-            return 0.0
-        level = self.map.levels[0]
-        p = level.pose_world_to_cell(pose_world)
-        c, s = np.cos(p[2]), np.sin(p[2])
-        pts = points_base / level.resolution
-        m, _, _ = interpolate(level.prob, c * pts[:, 0] - s * pts[:, 1] + p[0],
-                              s * pts[:, 0] + c * pts[:, 1] + p[1])
-        return float(np.mean(m > 0.5))
+        return scan_fit(self.map.levels[0], pose_world, points_base)
 
-    def _recover(self, guess: np.ndarray, points_base: np.ndarray, plain: MatchResult
-                 ) -> tuple[MatchResult, bool]:
-        """Correlative search around ``guess``, each candidate refined by Gauss–Newton
-        without the prior (suspected wrong); the plain match stays unless a candidate fits
-        the finest level strictly better (lower Σ(1 − M)²) *and* passes the fit test with a
-        better fit: a scan that sees mostly new space fails the test at the right pose too,
-        and must not be moved onto old walls that happen to fit."""
+    def _beyond_reach(self, window_xy: float, window_theta: float,
+                      points_base: np.ndarray) -> bool:
+        """The extrapolator's window exceeds the plain match's reach: one cell c of the coarsest
+        level in x and y; in θ the heading search's half width, or c / d₉₀ without it (the
+        turn that moves the 90th-percentile end point by one coarse cell)."""
         cfg = self.config
+        c = self.map.levels[-1].resolution
+        if window_xy > c:
+            return True
+        if len(points_base) == 0:
+            return False
+        d90 = float(np.percentile(np.hypot(points_base[:, 0], points_base[:, 1]), 90))
+        return bool(window_theta > max(cfg.search_half_width, c / max(d90, c)))
+
+    def _timed(self, search, guess: np.ndarray, points_base: np.ndarray, window_xy: float,
+               window_theta: float, plain: MatchResult, gap: bool = False, **kw
+               ) -> tuple[MatchResult, bool]:
+        """Run ``recovery.gap_search`` (``gap``) or ``recovery.recover`` with this map and
+        settings, count it and its CPU time; returns the chosen match and whether it replaced
+        the plain one."""
+        cfg = self.config
+        settings = SearchSettings(cfg.gap_level if gap else cfg.recovery_level,
+                                  cfg.gap_candidates if gap else cfg.recovery_candidates,
+                                  cfg.recovery_points,
+                                  cfg.coarse_steps, cfg.fine_steps, cfg.fit_min,
+                                  branch_and_bound=gap)
         t0 = time.process_time()
+        chosen, replaced = search(self.map, self._pooled, guess, points_base, window_xy,
+                                  window_theta, plain, settings, **kw)
+        if gap:
+            self.n_gap_searches += 1
+            self.n_gap_replaced += int(replaced)
+            self.gap_seconds.append(time.process_time() - t0)
+            return chosen, replaced
         self.n_searches += 1
-        k = cfg.recovery_level % len(self.map.levels)
-        level = self.map.levels[k]
-        found = correlative_search(level, self._pooled.get(level), guess, points_base,
-                                   cfg.recovery_window_xy,
-                                   np.deg2rad(cfg.recovery_window_theta_deg),
-                                   cfg.recovery_candidates, cfg.recovery_points)
-        best, best_cost = plain, scan_cost(self.map.levels[0], plain.pose_world, points_base)
-        plain_fit = self.fit(plain.pose_world, points_base)
-        recovered = False
-        for start in found.poses_world:
-            pose, H, score, steps, cost = coarse_to_fine(self.map, start, points_base,
-                                                         cfg.coarse_steps, cfg.fine_steps,
-                                                         first_level=k)
-            fit = self.fit(pose, points_base)
-            if cost < best_cost and fit >= cfg.fit_min and fit > plain_fit:
-                pose[2] = wrap_angle(pose[2])
-                best, best_cost, recovered = MatchResult(pose, H, score, steps), cost, True
-        self.n_recovered += int(recovered)
+        self.n_recovered += int(replaced)
         self.search_seconds.append(time.process_time() - t0)
-        return best, recovered
+        return chosen, replaced
 
     def integrate(self, pose_world: np.ndarray, points_base: np.ndarray) -> None:
         """Ray-cast end points (base frame, m) seen from ``pose_world`` into the map."""
