@@ -165,7 +165,7 @@ def _obstacle(o: Any, i: int, err) -> geo.Obstacle:
         pts = _array(o["points"], (-1, 2), f"{where}.points", err)
         if len(pts) < 3 or abs(_area(pts)) < 1e-9:
             raise err(f"{where}.points", "must have ≥ 3 points enclosing a nonzero area")
-        if _self_intersecting(pts):
+        if self_intersecting(pts):
             raise err(f"{where}.points", "must not cross itself")
         return geo.polygon(pts, **kw)
     if kind == "segment":
@@ -236,7 +236,8 @@ def _area(p: np.ndarray) -> float:
     return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
 
 
-def _self_intersecting(p: np.ndarray) -> bool:
+def self_intersecting(p: np.ndarray) -> bool:
+    """True when the closed polygon ``p`` (M, 2) has two edges that cross (not adjacent)."""
     a, b = p, np.roll(p, -1, axis=0)
     m = len(p)
     hit = geo.segments_intersect(a[:, None], b[:, None], a[None], b[None])

@@ -29,7 +29,7 @@ import numpy as np
 from ..kinematics import link_angles, link_rectangles
 from ..model import constraint_rows
 from ..robot import RobotParams
-from .field import SURFACES, field_from_dict
+from .field import SURFACES, FieldError, field_from_dict
 from .passability import head_path
 
 VERSION = 1
@@ -135,7 +135,11 @@ def generate(kind: str, seed: int, robot: RobotParams | None = None,
     phi = _start_shape(d, robot, plan.walls)
     features = plan.features
     while True:
-        doc = _document(kind, seed, p, robot, phi, plan, features, radius)
+        try:
+            doc = _document(kind, seed, p, robot, phi, plan, features, radius)
+        except FieldError as exc:  # a drawn shape the loader refuses: a generator bug, said so
+            raise GeneratorError(f"generator: {kind} seed {seed} drew an invalid field ({exc})"
+                                 ) from exc
         if doc is not None:
             return doc
         if not features:

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from ..robot import RobotParams
+from .field import self_intersecting
 
 WALL = 0.05
 """Wall thickness (m)."""
@@ -225,6 +226,20 @@ def _movers(d, verts, L, heading, widths):
     return movers, gaps
 
 
+def _crate(rng: np.random.Generator, c: np.ndarray) -> list:
+    """A crate's four corners (m, rounded as written) round ``c``: corners at sorted random
+    angles, radii 0.1–0.22 m. Four corners whose angles span less than π can make a polygon
+    that crosses itself (the closing edge cuts another), which the field loader refuses: such
+    a draw is drawn again from the same generator, so a seed still gives one field, and every
+    field whose first draw was simple is unchanged."""
+    while True:
+        ang = np.sort(rng.uniform(0, 2 * math.pi, 4))
+        rad = rng.uniform(0.1, 0.22, 4)
+        pts = _r(c + np.stack([rad * np.cos(ang), rad * np.sin(ang)], axis=1))
+        if not self_intersecting(np.asarray(pts)):
+            return pts
+
+
 def rubble(d, robot: RobotParams) -> Plan:
     """A walled area with rubble between the start (west) and the goal (east)."""
     rng = d.rng
@@ -256,10 +271,7 @@ def rubble(d, robot: RobotParams) -> Plan:
             features.append({"type": "circle", "center": _r(c), "radius": _r(d.u([0.05, 0.15])),
                              "height": height, "label": f"cylinder {j + 1}", "surface": d.surface()})
         else:
-            ang = np.sort(rng.uniform(0, 2 * math.pi, 4))
-            rad = rng.uniform(0.1, 0.22, 4)
-            pts = c + np.stack([rad * np.cos(ang), rad * np.sin(ang)], axis=1)
-            features.append({"type": "polygon", "points": _r(pts), "height": height,
+            features.append({"type": "polygon", "points": _crate(rng, c), "height": height,
                              "label": f"crate {j + 1}", "surface": d.surface()})
     for j in range(d.count("poles")):
         features.append({"type": "circle", "center": _r(spot()), "radius": _r(d.u([0.008, 0.025])),

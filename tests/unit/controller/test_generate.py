@@ -10,7 +10,7 @@ from controller.kinematics import link_angles, link_rectangles
 from controller.model import constraint_rows
 from controller.robot import RobotParams
 from controller.world import geometry as geo
-from controller.world.field import FieldError, field_from_dict, load_field
+from controller.world.field import FieldError, field_from_dict, load_field, self_intersecting
 from controller.world.generate import KINDS, GeneratorError, dumps, generate
 from controller.world.passability import clearance_at, head_path, sample_times
 
@@ -120,3 +120,16 @@ def test_surface_is_validated_and_defaults_to_matte():
     doc["generator"] = "corridor"
     with pytest.raises(FieldError, match="'generator'"):
         field_from_dict(doc)
+
+
+@pytest.mark.parametrize("seed", [109, 110, 112])
+def test_a_crate_that_would_cross_itself_is_drawn_again(seed):
+    """Rubble seeds 109, 110 and 112 first drew a crate whose closing edge cut another edge
+    (the loader refuses it): the crate is drawn again from the same generator, so the seed
+    gives one loadable field, the same bytes every time."""
+    doc = generate("rubble", seed)
+    crates = [np.array(o["points"]) for o in doc["obstacles"] if o["label"].startswith("crate")]
+    assert crates
+    assert not any(self_intersecting(p) for p in crates)
+    assert dumps(generate("rubble", seed)) == dumps(doc)
+    field_from_dict(doc)
