@@ -184,25 +184,59 @@ def plan_grid(image: np.ndarray, origin, resolution: float, radius: float,
     obstacle = cls == OCCUPIED
     if unknown == "occupied":
         obstacle = obstacle | (cls == UNKNOWN)
-    if obstacle.any():
-        # distance from each cell centre to the nearest obstacle cell centre, less half a
-        # cell: the obstacle may fill its cell up to its edge
-        clearance = ndimage.distance_transform_edt(~obstacle) * resolution - resolution / 2
-        clearance[obstacle] = 0.0
-    else:
-        clearance = np.full(image.shape, np.inf)
     f = max(1, int(round((plan_resolution or resolution) / resolution)))
+    clearance = _clearance(obstacle, resolution, f)
     if f > 1:
         h, w = image.shape
         H, W = -(-h // f), -(-w // f)
         cls_p = np.full((H * f, W * f), OCCUPIED, np.uint8)  # outside the map: blocked
         cls_p[:h, :w] = cls
-        clr_p = np.zeros((H * f, W * f))
-        clr_p[:h, :w] = clearance
         cls = cls_p.reshape(H, f, W, f).max(axis=(1, 3))  # OCCUPIED > UNKNOWN > FREE
-        clearance = clr_p.reshape(H, f, W, f).min(axis=(1, 3))
     traversable = clearance >= radius
     if unknown != "free":
         traversable &= cls == FREE
     return PlanGrid(origin=origin, resolution=resolution * f, cls=cls, clearance=clearance,
                     traversable=traversable, radius=float(radius))
+
+
+def _clearance(obstacle: np.ndarray, resolution: float, f: int) -> np.ndarray:
+    """Clearance (m) at the centre of every plan cell of f × f map cells: the distance to the
+    nearest obstacle cell's centre less half a map cell (the obstacle may fill its cell to
+    the edge). ``obstacle`` (h, w) bool at the map's ``resolution``; the result has
+    (⌈h/f⌉, ⌈w/f⌉) cells, 0 for a plan cell that reaches past the map's edge, inf with no
+    obstacle at all.
+
+    The nearest obstacle cell of each map cell comes from one Euclidean distance transform
+    (``scipy.ndimage.distance_transform_edt`` with its indices); a plan cell's centre takes
+    the nearest of its f² map cells' nearest obstacles, measured from the centre itself. So
+    the clearance is the plan cell centre's own, within about a map cell of the exact
+    distance to the nearest obstacle cell. Taking the smallest of the f² map cells'
+    clearances instead (a coarse cell "never comes closer") made every plan cell up to
+    (f − 1)/2 map cells more cautious than its centre: with 0.05 m plan cells on a 0.025 m
+    map, a passage the head passes with 0.03 m beside it had no plan (docs/autonomy.md §8.2).
+    """
+    h, w = obstacle.shape
+    H, W = -(-h // f), -(-w // f)
+    if not obstacle.any():
+        out = np.full((H, W), np.inf)
+        if f > 1 and (h % f or w % f):
+            out[-1 if h % f else H:, :] = 0.0
+            out[:, -1 if w % f else W:] = 0.0
+        return out
+    if f == 1:
+        clearance = ndimage.distance_transform_edt(~obstacle) * resolution - resolution / 2
+        clearance[obstacle] = 0.0
+        return clearance
+    _, near = ndimage.distance_transform_edt(~obstacle, return_indices=True)  # (2, h, w)
+    pad = np.full((2, H * f, W * f), -10 ** 6, np.int64)  # outside the map: far away, masked
+    pad[:, :h, :w] = near
+    near = pad.reshape(2, H, f, W, f)
+    dr = near[0] - (np.arange(H) * f + (f - 1) / 2)[:, None, None, None]
+    dc = near[1] - (np.arange(W) * f + (f - 1) / 2)[None, None, :, None]
+    d = np.sqrt(dr ** 2 + dc ** 2).min(axis=(1, 3)) * resolution - resolution / 2
+    clearance = np.maximum(d, 0.0)
+    outside = np.zeros((H * f, W * f), bool)
+    outside[h:, :] = True
+    outside[:, w:] = True
+    clearance[outside.reshape(H, f, W, f).any(axis=(1, 3))] = 0.0
+    return clearance

@@ -76,14 +76,31 @@ def plan_job(kind: str, m: MapInput, start: np.ndarray, goal: np.ndarray | None,
     along the trailing links, an obstacle of ``body_radius`` (m) for the plan; the path may
     start up to ``snap`` (m) from ``start`` when the head itself is too near an obstacle (its
     own body). A plain function of its arguments, so that it can run in a worker process."""
-    f = max(1, int(round(p.plan_resolution / m.resolution)))
+    plan = _plan_once(kind, m, start, goal, tolerance, radius, p, exclude, body, body_radius,
+                      snap, p.plan_resolution)
+    if kind == "goal" and not plan.ok and p.plan_resolution > 1.5 * m.resolution:
+        # The coarse cells only speed the search up: a passage whose free band for the head's
+        # centre is narrower than about one coarse cell has no coarse path. The map's own
+        # cells decide (docs/autonomy.md §1.2).
+        fine = _plan_once(kind, m, start, goal, tolerance, radius, p, exclude, body,
+                          body_radius, snap, m.resolution)
+        fine.duration += plan.duration
+        return fine if fine.ok else plan
+    return plan
+
+
+def _plan_once(kind: str, m: MapInput, start: np.ndarray, goal: np.ndarray | None,
+               tolerance: float, radius: float, p: NavParams, exclude: np.ndarray | None,
+               body: np.ndarray | None, body_radius: float, snap: float,
+               plan_resolution: float) -> Plan:
+    f = max(1, int(round(plan_resolution / m.resolution)))
     known = m.image != UNKNOWN_VALUE
     points = [start] + ([goal] if goal is not None else [])
     # exploration needs only the known cells and the unknown ones just beside them
     window = crop_window(m.image.shape, m.origin, m.resolution, known, points,
-                         2 * p.plan_resolution if kind == "explore" else p.pad, f)
+                         2 * plan_resolution if kind == "explore" else p.pad, f)
     unknown = "untraversable" if kind == "explore" else p.unknown
-    grid = plan_grid(m.image, m.origin, m.resolution, radius, p.plan_resolution, p.occupied,
+    grid = plan_grid(m.image, m.origin, m.resolution, radius, plan_resolution, p.occupied,
                      unknown, window, hole_area=p.unknown_min_area, body=body,
                      body_radius=body_radius, head=start)
     if kind == "explore":

@@ -23,9 +23,13 @@ class NavParams:
     """The autonomy's parameters (SI units; the map frame)."""
 
     # -- the planning grid (controller/navigation/grid.py) ---------------------------------
-    margin: float = _param(0.05, "m", 0.0, 0.5, label="inflation margin")
+    margin: float = _param(0.02, "m", 0.0, 0.5, label="inflation margin")
     """Added to the head's half-width (body_width / 2) to inflate the occupied cells: the
-    planned path keeps at least half-width + margin from every occupied cell."""
+    planned path keeps at least half-width + margin from every occupied cell. It is the hard
+    limit, what the head needs (its half-width) plus the slack for what the map and the pose
+    get wrong; by default the local check's own ``check_margin`` (0.02 m), so the plan never
+    asks the head to go where the check would refuse it. Wide berths are the soft cost's job
+    (``clearance_soft``, ``clearance_weight``), not this one's (docs/autonomy.md §1.2)."""
     unknown: str = _param("free", "", choices=("free", "occupied"), label="unknown cells")
     """How a goal plan treats cells the map has never seen: 'free' (drive into unmapped space
     and replan as it is seen) or 'occupied' (only through mapped free cells). Exploration

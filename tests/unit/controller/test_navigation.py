@@ -357,7 +357,7 @@ def test_plan_job_reports_no_path_for_a_walled_off_goal():
 
 
 def test_nav_params_validate_and_refuse_unknown_keys():
-    assert NavParams().validate().margin == 0.05
+    assert NavParams().validate().margin == NavParams().check_margin == 0.02
     with pytest.raises(ConfigError, match="margin"):
         NavParams(margin=-0.1).validate()
     with pytest.raises(ConfigError, match="unknown"):
@@ -439,3 +439,53 @@ def test_the_shipped_config_spells_out_every_navigation_default():
     table = tomllib.loads(path.read_text())["navigation"]
     assert set(table) == {f.name for f in fields(NavParams)}
     assert load_navigation(path) == NavParams()
+
+
+@pytest.mark.parametrize("f", [2, 3])
+def test_a_coarse_cell_has_the_clearance_of_its_own_centre(f):
+    """A plan cell of f × f map cells has the clearance of its centre (the distance to the
+    nearest obstacle cell's centre less half a map cell), not the smallest of its map cells'
+    (which made 0.05 m cells up to half a map cell more cautious and closed passages the head
+    passes, docs/autonomy.md §8.2)."""
+    from controller.navigation.grid import _clearance
+
+    rng = np.random.default_rng(f)
+    res = 0.025
+    for _ in range(5):
+        obstacle = rng.uniform(size=(23, 31)) < 0.03
+        got = _clearance(obstacle, res, f)
+        H, W = got.shape
+        occ = np.argwhere(obstacle)
+        for R in range(H):
+            for C in range(W):
+                if (R + 1) * f > obstacle.shape[0] or (C + 1) * f > obstacle.shape[1]:
+                    assert got[R, C] == 0.0  # reaches past the map's edge
+                    continue
+                centre_rc = np.array([R * f + (f - 1) / 2, C * f + (f - 1) / 2])
+                exact = max(np.min(np.linalg.norm(occ - centre_rc, axis=1)) * res - res / 2, 0.0)
+                # the nearest obstacle of one of its own map cells: at most a map cell off
+                assert exact - 1e-9 <= got[R, C] <= exact + res, (R, C, got[R, C], exact)
+        fine = _clearance(obstacle, res, 1)
+        h, w = obstacle.shape[0] // f, obstacle.shape[1] // f
+        coarse_min = fine[:h * f, :w * f].reshape(h, f, w, f).min(axis=(1, 3))
+        assert np.all(got[:h, :w] >= coarse_min - 1e-9)  # never more cautious
+
+
+def test_the_plan_passes_where_the_generator_guarantees_the_head_room():
+    """The generator guarantees the head's centre half-width + its ``margin`` (0.03 m) from
+    every obstacle along some path; the plan's hard inflation is half-width + ``margin``
+    (0.02 m). On the true geometry of the narrowest generated fields (pipes with 0.09 m of
+    head-centre clearance, a rubble field whose free band for the head's centre is narrower
+    than a 0.05 m plan cell) the plan must exist. With the old 0.05 m margin, or with the
+    search on the map's own cells when the coarse one finds nothing, these had none (the
+    coarse cells' clearance is the test above's)."""
+    from bench.nav_truth import plan_on_truth
+    from controller.world.field import field_from_dict
+    from controller.world.generate import generate, parameters
+
+    assert parameters("pipe")["margin"] >= NavParams().margin
+    for kind, seed in [("pipe", 102), ("pipe", 105), ("rubble", 105)]:
+        fld = field_from_dict(generate(kind, seed))
+        plan = plan_on_truth(fld)
+        assert plan.ok, (kind, seed, plan.message)
+        assert np.linalg.norm(plan.path[-1] - fld.goal_center) <= NavParams().goal_tolerance
