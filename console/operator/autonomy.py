@@ -214,7 +214,8 @@ class AutonomySource:
         nav = self.navigator
         self._cmd = nav.update(self.loop.sim_time(), w, points, self._map_input(),
                                engaged=engaged, w_follow=follow,
-                               body=body_points(last.q, self.loop.robot.l))
+                               body=body_points(last.q, self.loop.robot.l),
+                               sensed=self.loop.perception.sensed().points_map)
         rep = nav.report
         if engaged and rep.check is not None and rep.state in ("driving", "blocked"):
             self.verdicts[rep.check.verdict] += 1
@@ -238,6 +239,7 @@ class AutonomySource:
     def reset(self) -> None:
         """A field reset: the task ends, the old map is gone."""
         self.navigator.stop("reset", "the field was reset")
+        self.navigator.low.clear()
         self._map, self._map_next, self._cmd = None, -np.inf, (0.0, 0.0)
 
     # -- what the console shows and the recording keeps -----------------------------------
@@ -269,7 +271,7 @@ class AutonomySource:
                             "max": round(float(np.max(ms)), 2)} if ms else None,
                 "check_steps": dict(self.verdicts),
                 "mapped_area_m2": None if rep.mapped_area is None else round(rep.mapped_area, 3),
-                "frontiers": rep.frontiers}
+                "frontiers": rep.frontiers, "low_cells": len(self.navigator.low)}
 
     def view(self) -> AutonomyView:
         """The autonomy's state for :class:`~console.schema.state.LoopState` (any thread)."""

@@ -25,6 +25,7 @@ import numpy as np
 
 from .grid import UNKNOWN_VALUE, crop_window, plan_grid
 from .local_check import BLOCKED, CheckResult, local_check
+from .low_layer import LowObstacles, stamp_image
 from .params import NavParams
 from .planner import Plan, plan_to_frontier, plan_to_goal
 from .pure_pursuit import PurePursuit
@@ -70,12 +71,17 @@ def _inline(fn: Callable, *args: Any) -> _Done:
 def plan_job(kind: str, m: MapInput, start: np.ndarray, goal: np.ndarray | None,
              tolerance: float, radius: float, p: NavParams,
              exclude: np.ndarray | None = None, body: np.ndarray | None = None,
-             body_radius: float = 0.0, snap: float = 0.3) -> Plan:
+             body_radius: float = 0.0, snap: float = 0.3, low: np.ndarray | None = None) -> Plan:
     """Build the planning grid of map ``m`` and plan from ``start`` (2,) to ``goal`` (kind
     "goal") or to the nearest reachable frontier (kind "explore"); ``body`` (K, 2) points
     along the trailing links, an obstacle of ``body_radius`` (m) for the plan; the path may
     start up to ``snap`` (m) from ``start`` when the head itself is too near an obstacle (its
-    own body). A plain function of its arguments, so that it can run in a worker process."""
+    own body); ``low`` (L, 2) obstacle points the map does not hold (:mod:`.low_layer`),
+    occupied cells for the plan. A plain function of its arguments, so that it can run in a
+    worker process."""
+    if low is not None and len(low):
+        m = MapInput(stamp_image(m.image, m.origin, m.resolution, low), m.origin, m.resolution,
+                     m.version)
     plan = _plan_once(kind, m, start, goal, tolerance, radius, p, exclude, body, body_radius,
                       snap, p.plan_resolution)
     if kind == "goal" and not plan.ok and p.plan_resolution > 1.5 * m.resolution:
@@ -212,6 +218,8 @@ class Navigator:
         self._blocked_since: float | None = None
         self._paused_from = DRIVING
         self._body: np.ndarray | None = None
+        self.low = LowObstacles(occupied=self.params.occupied)
+        """The link sensors' obstacles the map does not hold (below the laser plane)."""
 
     @property
     def radius(self) -> float:
@@ -282,12 +290,14 @@ class Navigator:
     # -- the step --------------------------------------------------------------------------
     def update(self, t: float, w: np.ndarray, points: np.ndarray, map_input: MapInput | None,
                engaged: bool = True, w_follow: np.ndarray | None = None,
-               tree=None, body: np.ndarray | None = None) -> tuple[float, float]:
+               tree=None, body: np.ndarray | None = None,
+               sensed: np.ndarray | None = None) -> tuple[float, float]:
         """One step at time ``t`` (s): head pose estimate ``w`` (3,), obstacle points (P, 2)
         (map frame), the map when it changed (else None or the same), whether the operator
         lets it drive, the pose the follower steers from (default ``w``), and points along
-        the trailing links (:func:`body_points`), which the plans treat as an obstacle.
-        Returns (v_t m/s, v_r rad/s)."""
+        the trailing links (:func:`body_points`), which the plans treat as an obstacle, and
+        the link sensors' points (K, 2), whose points the map does not explain join
+        :attr:`low` (a replan when one comes near the path). Returns (v_t m/s, v_r rad/s)."""
         rep, p = self.report, self.params
         w = np.asarray(w, float)
         self._body = body
@@ -299,6 +309,8 @@ class Navigator:
                 self._on_map_change(w)
         if rep.task is None or rep.state == STOPPED:
             return 0.0, 0.0
+        if sensed is not None and len(sensed) and self._map is not None:
+            self._on_sensed(w, sensed)
         self._collect()
         if rep.state == STOPPED:
             return 0.0, 0.0
@@ -364,7 +376,7 @@ class Navigator:
         self._future = self.submit(plan_job, kind, self._map, w[:2].copy(),
                                    None if kind == "explore" else rep.goal, self._tolerance,
                                    self.radius, self.params, exclude, self._body,
-                                   self.body_radius, self.snap)
+                                   self.body_radius, self.snap, self.low.points.copy())
         self._plan_map_version = self._map.version
         if replan:
             rep.replans += 1
@@ -395,6 +407,18 @@ class Navigator:
                                   lookahead=p.lookahead, v_r_max=p.v_r_max)
         if rep.state == PLANNING:
             rep.state = DRIVING
+
+    def _on_sensed(self, w: np.ndarray, sensed: np.ndarray) -> None:
+        """New link-sensor points the map does not explain: replan if one lies nearer than r
+        to the rest of the path (docs/autonomy.md §1.8)."""
+        m = self._map
+        new = self.low.add(sensed, m.image, m.origin, m.resolution)
+        if not len(new) or self._pilot is None or self._future is not None \
+                or self.report.task not in ("goal", "explore"):
+            return
+        rest = self._pilot.remaining()
+        if len(rest) and distance_to_path(new, rest).min() < self.radius:
+            self._request(w, replan=True)
 
     def _on_map_change(self, w: np.ndarray) -> None:
         """The map changed: replan if it now blocks the rest of the path, or if exploration's

@@ -489,3 +489,40 @@ def test_the_plan_passes_where_the_generator_guarantees_the_head_room():
         plan = plan_on_truth(fld)
         assert plan.ok, (kind, seed, plan.message)
         assert np.linalg.norm(plan.path[-1] - fld.goal_center) <= NavParams().goal_tolerance
+
+
+def low_box_points(x0=1.5, x1=1.8, y0=0.8, y1=1.2, step=0.01) -> np.ndarray:
+    """The outline of a box (m) as the link sensors would see it: points on its sides."""
+    xs, ys = np.arange(x0, x1 + 1e-9, step), np.arange(y0, y1 + 1e-9, step)
+    return np.concatenate([np.stack([xs, np.full_like(xs, y0)], 1),
+                           np.stack([xs, np.full_like(xs, y1)], 1),
+                           np.stack([np.full_like(ys, x0), ys], 1),
+                           np.stack([np.full_like(ys, x1), ys], 1)])
+
+
+def test_a_low_box_the_link_sensors_see_is_avoided_by_the_plan():
+    """A box below the laser plane is free space on the map: the plan alone drives through
+    it. Its link-sensor points join the navigator's low layer, the plan is made again, and
+    the new one keeps the inflation radius from the box. Points on a mapped wall stay the
+    map's (the layer takes only what the laser does not explain)."""
+    nav = Navigator(L, HW, NavParams(plan_resolution=RES))
+    nav.start_goal((5.5, 1.0))
+    w = np.array([0.5, 1.0, np.pi])
+    m = corridor_map()
+    nav.update(0.0, w, np.zeros((0, 2)), m)
+    box = low_box_points()
+    first = nav.report.plan.copy()
+    assert distance_to_box(densify(first), box) < 0.01  # straight through the box
+    wall = np.array([[3.0, 0.11], [3.2, 0.1], [4.0, 1.9]])  # on / beside the mapped walls
+    nav.update(0.05, w, box, m, sensed=np.concatenate([box, wall]))
+    assert len(nav.low) > 0 and nav.report.replans == 1
+    assert np.min(np.linalg.norm(nav.low.points[:, None] - wall[None], axis=2)) > 0.05
+    path = densify(nav.report.plan)
+    assert distance_to_box(path, box) >= nav.radius - RES / 2, distance_to_box(path, box)
+    assert np.linalg.norm(nav.report.plan[-1] - [5.5, 1.0]) < 0.05
+    nav.update(0.1, w, box, m, sensed=box)  # seen again: nothing new, no replan
+    assert nav.report.replans == 1
+
+
+def distance_to_box(path: np.ndarray, box: np.ndarray) -> float:
+    return float(np.min(np.linalg.norm(path[:, None] - box[None], axis=2)))

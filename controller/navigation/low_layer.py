@@ -1,0 +1,116 @@
+"""Obstacles the laser cannot map, from the link range sensors, for the plan (docs/autonomy.md §1.8).
+
+The SLAM map holds what the laser sees at its plane (0.08 m); a box lower than that, or a
+glass pane, is free space on the map, and a plan on the map alone drives the head into it.
+The link range sensors (0.03 m, case 1 of the paper) do see it. :class:`LowObstacles` keeps
+their points that the map does not explain: a sensed point becomes part of this layer when
+the map cell under it has been seen and no occupied map cell lies within ``explained``
+(m) of it. A point the laser explains stays the map's business: the map also forgets it when
+the obstacle moves away (the laser sees through where it was), which this layer could not
+(a single ray rarely crosses the same place again). So a moving box, which is tall, never
+enters the layer, and a low box, which the laser never sees, stays in it.
+
+The layer is a set of cells of ``resolution`` (m) in the map frame, each holding the first
+point that fell in it; the plan stamps them into the map image as occupied cells
+(:func:`stamp_image`). The SLAM map itself is left alone: it must stay the laser's for the
+scan matcher.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .grid import UNKNOWN_VALUE
+
+
+class LowObstacles:
+    """Link-sensor points (map frame, m) that the SLAM map does not explain (module docstring).
+
+    Parameters
+    ----------
+    resolution : cell size (m) of the layer (points closer than this are one)
+    explained : a point with an occupied map cell within this (m) is the map's
+    occupied : occupancy above which a map cell is an obstacle (as the planner's)
+    """
+
+    def __init__(self, resolution: float = 0.0125, explained: float = 0.05,
+                 occupied: float = 0.75):
+        self.resolution, self.explained, self.occupied = resolution, explained, occupied
+        self._cells: dict[tuple[int, int], np.ndarray] = {}
+        self._points = np.zeros((0, 2))
+
+    def __len__(self) -> int:
+        return len(self._cells)
+
+    @property
+    def points(self) -> np.ndarray:
+        """(K, 2) the layer's points (m, map frame)."""
+        return self._points
+
+    def clear(self) -> None:
+        self._cells.clear()
+        self._points = np.zeros((0, 2))
+
+    def add(self, sensed: np.ndarray, image: np.ndarray, origin: np.ndarray,
+            map_resolution: float) -> np.ndarray:
+        """Add the points of ``sensed`` (K, 2) (m) that the map (``image`` (H, W) occupancy
+        × 255, 127 unknown, lower-left corner ``origin`` (2,), cells of ``map_resolution``)
+        does not explain. Returns the (N, 2) points that are new to the layer."""
+        sensed = np.asarray(sensed, float).reshape(-1, 2)
+        sensed = sensed[np.all(np.isfinite(sensed), axis=1)]
+        if not len(sensed):
+            return np.zeros((0, 2))
+        keys = np.floor(sensed / self.resolution).astype(np.int64)
+        new = np.array([tuple(k) not in self._cells for k in keys], bool)
+        if not new.any():
+            return np.zeros((0, 2))
+        cand, ckeys = sensed[new], keys[new]
+        keep = unexplained(cand, image, origin, map_resolution, self.explained, self.occupied)
+        added = []
+        for p, k in zip(cand[keep], ckeys[keep], strict=True):
+            key = (int(k[0]), int(k[1]))
+            if key not in self._cells:
+                self._cells[key] = p
+                added.append(p)
+        if added:
+            self._points = np.array(list(self._cells.values()))
+        return np.array(added).reshape(-1, 2)
+
+
+def unexplained(points: np.ndarray, image: np.ndarray, origin: np.ndarray, resolution: float,
+                explained: float, occupied: float) -> np.ndarray:
+    """(K,) bool: the map cell under each point (K, 2) (m) was seen, and no occupied map
+    cell's centre lies within ``explained`` + half a cell of it (the laser does not see
+    the obstacle the point lies on)."""
+    image = np.asarray(image)
+    h, w = image.shape
+    rc = np.floor((points - origin) / resolution).astype(np.int64)[:, ::-1]
+    inside = (rc[:, 0] >= 0) & (rc[:, 0] < h) & (rc[:, 1] >= 0) & (rc[:, 1] < w)
+    ok = inside.copy()
+    ok[inside] = image[rc[inside, 0], rc[inside, 1]] != UNKNOWN_VALUE
+    n = int(np.ceil(explained / resolution))
+    reach = explained + 0.5 * resolution
+    for dr in range(-n, n + 1):
+        for dc in range(-n, n + 1):
+            if np.hypot(dr, dc) * resolution > reach:
+                continue
+            r, c = rc[:, 0] + dr, rc[:, 1] + dc
+            there = ok & (r >= 0) & (r < h) & (c >= 0) & (c < w)
+            hit = np.zeros(len(points), bool)
+            hit[there] = image[r[there], c[there]] > occupied * 255.0
+            ok &= ~hit
+    return ok
+
+
+def stamp_image(image: np.ndarray, origin: np.ndarray, resolution: float,
+                points: np.ndarray | None) -> np.ndarray:
+    """A copy of the map image with the cells under ``points`` (K, 2) (m) occupied (255);
+    the image itself when there are none."""
+    if points is None or not len(points):
+        return image
+    h, w = image.shape
+    rc = np.floor((np.asarray(points, float) - origin) / resolution).astype(np.int64)[:, ::-1]
+    inside = (rc[:, 0] >= 0) & (rc[:, 0] < h) & (rc[:, 1] >= 0) & (rc[:, 1] < w)
+    out = np.array(image, copy=True)
+    out[rc[inside, 0], rc[inside, 1]] = 255
+    return out
