@@ -35,6 +35,7 @@ import numpy as np
 
 from console.schema.actions import ActionRefused, AutonomyStopAction, ExploreAction, GoalAction
 from console.schema.state import AutonomyView, LocalCheckView
+from controller.navigation.low_layer import Reading
 from controller.navigation.navigator import MapInput, Navigator, NavReport, body_points
 from controller.navigation.params import NavParams
 from controller.robot import RobotParams
@@ -108,6 +109,7 @@ class AutonomySource:
         self.plan_ms: list[float] = []
         """Duration of every plan (ms)."""
         self._plans_seen = 0
+        self._reading_t = None
 
     def attach(self, loop) -> AutonomySource:
         """Connect to the loop it commands (its pose, perception, clock and recording)."""
@@ -215,7 +217,8 @@ class AutonomySource:
         self._cmd = nav.update(self.loop.sim_time(), w, points, self._map_input(),
                                engaged=engaged, w_follow=follow,
                                body=body_points(last.q, self.loop.robot.l),
-                               sensed=self.loop.perception.sensed().points_map)
+                               sensed=self.loop.perception.sensed().points_map,
+                               reading=self._reading())
         rep = nav.report
         if engaged and rep.check is not None and rep.state in ("driving", "blocked"):
             self.verdicts[rep.check.verdict] += 1
@@ -223,6 +226,19 @@ class AutonomySource:
             self._plans_seen = rep.plan_version
             self.plan_ms.append(rep.plan_ms)
         return self._cmd
+
+    def _reading(self) -> Reading | None:
+        """The link sensors' latest reading as the low layer reads it, once per reading."""
+        sensor = self.loop.perception.sensor
+        got = None if sensor is None else sensor.reading
+        if got is None or got[0] == self._reading_t:
+            return None
+        self._reading_t = got[0]
+        t, origins, dirs, ranges = got
+        rs = self.loop.robot.range_sensor
+        with np.errstate(invalid="ignore"):
+            sigma = np.maximum(rs.sigma, rs.sigma_rel * ranges)
+        return Reading(origins, dirs, ranges, rs.cone_half_angle, 3.0 * sigma + 0.0125)
 
     def _map_input(self, force: bool = False) -> MapInput | None:
         """The SLAM map image, read at most twice a second (backend clock)."""

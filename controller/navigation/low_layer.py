@@ -10,6 +10,14 @@ the obstacle moves away (the laser sees through where it was), which this layer 
 (a single ray rarely crosses the same place again). So a moving box, which is tall, never
 enters the layer, and a low box, which the laser never sees, stays in it.
 
+A link sensor is a cone (the VL53L0X's 25°), and its point is placed on the cone's axis at
+the range read, so a point may lie up to range × sin(half-angle) beside the obstacle it
+came from (0.09 m at 0.4 m): seen from aside, a low box smears across the passage. Every
+reading also says that its cone holds nothing nearer than its range, so a point of the layer
+that lies inside a later reading's cone, nearer than that reading's range less its noise,
+is in free space and leaves the layer (:meth:`LowObstacles.clear_seen_free`), the way an
+occupancy grid clears the cells a beam passes through.
+
 The layer is a set of cells of ``resolution`` (m) in the map frame, each holding the first
 point that fell in it; the plan stamps them into the map image as occupied cells
 (:func:`stamp_image`). The SLAM map itself is left alone: it must stay the laser's for the
@@ -18,9 +26,28 @@ scan matcher.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .grid import UNKNOWN_VALUE
+
+
+@dataclass(frozen=True)
+class Reading:
+    """One reading of the link range sensors in the map frame: S sensors."""
+
+    origins: np.ndarray
+    """(S, 2) the sensors' positions (m)."""
+    directions: np.ndarray
+    """(S, 2) unit directions of their cone axes."""
+    ranges: np.ndarray
+    """(S,) ranges read (m); NaN for no return (which proves nothing)."""
+    half_angle: float
+    """Half-angle of every cone (rad)."""
+    slack: np.ndarray
+    """(S,) how much nearer than its range a point must be to count as seen free (m): the
+    range noise and a cell."""
 
 
 class LowObstacles:
@@ -29,12 +56,15 @@ class LowObstacles:
     Parameters
     ----------
     resolution : cell size (m) of the layer (points closer than this are one)
-    explained : a point with an occupied map cell within this (m) is the map's
-    occupied : occupancy above which a map cell is an obstacle (as the planner's)
+    explained : a point with a map cell within this (m) that the laser has seen as more
+        likely occupied than free (occupancy above ``occupied``) is the map's
+    occupied : occupancy above which a map cell explains a point: 0.5, any evidence of an
+        obstacle (a wall the laser has just begun to map is not yet above the planner's
+        0.75, and it is still the laser's)
     """
 
     def __init__(self, resolution: float = 0.0125, explained: float = 0.05,
-                 occupied: float = 0.75):
+                 occupied: float = 0.5):
         self.resolution, self.explained, self.occupied = resolution, explained, occupied
         self._cells: dict[tuple[int, int], np.ndarray] = {}
         self._points = np.zeros((0, 2))
@@ -46,6 +76,28 @@ class LowObstacles:
     def points(self) -> np.ndarray:
         """(K, 2) the layer's points (m, map frame)."""
         return self._points
+
+    def clear_seen_free(self, reading: Reading) -> int:
+        """Remove the points that lie inside a cone of ``reading`` nearer than its range
+        less its slack; returns how many left."""
+        if not self._cells:
+            return 0
+        ok = np.isfinite(reading.ranges)
+        if not ok.any():
+            return 0
+        o, u = reading.origins[ok], reading.directions[ok]
+        reach = reading.ranges[ok] - reading.slack[ok]
+        v = self._points[:, None, :] - o[None]  # (K, S, 2)
+        d = np.hypot(v[..., 0], v[..., 1])
+        inside = np.einsum("ksd,sd->ks", v, u) >= np.cos(reading.half_angle) * d
+        free = np.any(inside & (d < reach[None]), axis=1)
+        if not free.any():
+            return 0
+        keys = list(self._cells)
+        for k in np.flatnonzero(free):
+            del self._cells[keys[k]]
+        self._points = np.array(list(self._cells.values())).reshape(-1, 2)
+        return int(free.sum())
 
     def clear(self) -> None:
         self._cells.clear()

@@ -25,7 +25,7 @@ import numpy as np
 
 from .grid import UNKNOWN_VALUE, crop_window, plan_grid
 from .local_check import BLOCKED, CheckResult, local_check
-from .low_layer import LowObstacles, stamp_image
+from .low_layer import LowObstacles, Reading, stamp_image
 from .params import NavParams
 from .planner import Plan, plan_to_frontier, plan_to_goal
 from .pure_pursuit import PurePursuit
@@ -218,7 +218,7 @@ class Navigator:
         self._blocked_since: float | None = None
         self._paused_from = DRIVING
         self._body: np.ndarray | None = None
-        self.low = LowObstacles(occupied=self.params.occupied)
+        self.low = LowObstacles()
         """The link sensors' obstacles the map does not hold (below the laser plane)."""
 
     @property
@@ -291,13 +291,16 @@ class Navigator:
     def update(self, t: float, w: np.ndarray, points: np.ndarray, map_input: MapInput | None,
                engaged: bool = True, w_follow: np.ndarray | None = None,
                tree=None, body: np.ndarray | None = None,
-               sensed: np.ndarray | None = None) -> tuple[float, float]:
+               sensed: np.ndarray | None = None,
+               reading: Reading | None = None) -> tuple[float, float]:
         """One step at time ``t`` (s): head pose estimate ``w`` (3,), obstacle points (P, 2)
         (map frame), the map when it changed (else None or the same), whether the operator
         lets it drive, the pose the follower steers from (default ``w``), and points along
         the trailing links (:func:`body_points`), which the plans treat as an obstacle, and
         the link sensors' points (K, 2), whose points the map does not explain join
-        :attr:`low` (a replan when one comes near the path). Returns (v_t m/s, v_r rad/s)."""
+        :attr:`low` (a replan when one comes near the path), and their latest ``reading``,
+        whose cones clear the points of :attr:`low` they see through. Returns (v_t m/s,
+        v_r rad/s)."""
         rep, p = self.report, self.params
         w = np.asarray(w, float)
         self._body = body
@@ -311,6 +314,8 @@ class Navigator:
             return 0.0, 0.0
         if sensed is not None and len(sensed) and self._map is not None:
             self._on_sensed(w, sensed)
+        if reading is not None:
+            self.low.clear_seen_free(reading)
         self._collect()
         if rep.state == STOPPED:
             return 0.0, 0.0

@@ -526,3 +526,23 @@ def test_a_low_box_the_link_sensors_see_is_avoided_by_the_plan():
 
 def distance_to_box(path: np.ndarray, box: np.ndarray) -> float:
     return float(np.min(np.linalg.norm(path[:, None] - box[None], axis=2)))
+
+
+def test_a_cone_that_reads_past_a_low_point_clears_it():
+    """A cone sensor's point lies on its axis, up to range × sin(half-angle) beside the
+    obstacle: the smeared point is cleared by a later reading whose cone holds it nearer than
+    that reading's range; a point behind the range, or outside the cone, stays."""
+    from controller.navigation.low_layer import LowObstacles, Reading
+
+    img = np.full((40, 40), FREE_V, np.uint8)
+    low = LowObstacles()
+    pts = np.array([[1.0, 1.0], [1.0, 1.3], [1.5, 1.0]])
+    assert len(low.add(pts, img, np.zeros(2), RES)) == 3
+    half = np.radians(12.5)
+    reading = Reading(origins=np.array([[0.5, 1.0], [0.5, 1.0]]),
+                      directions=np.array([[1.0, 0.0], [0.0, 1.0]]),
+                      ranges=np.array([0.8, np.nan]), half_angle=half, slack=np.full(2, 0.03))
+    assert low.clear_seen_free(reading) == 1  # (1.0, 1.0): inside, 0.5 m < 0.8 − 0.03 m
+    left = {tuple(p) for p in low.points}
+    assert left == {(1.0, 1.3), (1.5, 1.0)}  # outside the cone (31°); beyond the range
+    assert len(low.add(pts, img, np.zeros(2), RES)) == 1  # seen again: it comes back
