@@ -48,6 +48,9 @@ class PlanGrid:
     """(H, W) bool: the head's centre may be in this cell."""
     radius: float
     """Inflation radius r (m) the grid was built with."""
+    low: np.ndarray | None = None
+    """(H, W) bool or None: the head's centre here would come within r of a point of the
+    low layer (link-sensor obstacles the map does not hold, docs/autonomy.md §1.8)."""
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -142,7 +145,8 @@ def plan_grid(image: np.ndarray, origin, resolution: float, radius: float,
               plan_resolution: float | None = None, occupied: float = 0.75,
               unknown: str = "free", window: tuple[slice, slice] | None = None,
               hole_area: float = 0.0, body: np.ndarray | None = None,
-              body_radius: float = 0.0, head: np.ndarray | None = None) -> PlanGrid:
+              body_radius: float = 0.0, head: np.ndarray | None = None,
+              low: np.ndarray | None = None) -> PlanGrid:
     """The planning grid of a map image (see the module docstring).
 
     Parameters
@@ -164,6 +168,8 @@ def plan_grid(image: np.ndarray, origin, resolution: float, radius: float,
         not drawn ahead of the head, in the half-disc of radius ``body_radius`` in front of
         its rear end. The head may always drive ahead; without this, link 2's band covered
         the 0.25 m in front of the head and a goal that near had no path
+    low : (L, 2) points (m) of the low layer: the plan cells within ``radius`` of one are
+        marked in :attr:`PlanGrid.low` (a cost, not an obstacle)
     """
     image = np.asarray(image)
     origin = np.asarray(origin, float)
@@ -195,8 +201,15 @@ def plan_grid(image: np.ndarray, origin, resolution: float, radius: float,
     traversable = clearance >= radius
     if unknown != "free":
         traversable &= cls == FREE
+    near_low = None
+    if low is not None and len(low):
+        m = stamp(image.shape, origin, resolution, low, radius)
+        h, w = image.shape
+        pad = np.zeros((-(-h // f) * f, -(-w // f) * f), bool)
+        pad[:h, :w] = m
+        near_low = pad.reshape(pad.shape[0] // f, f, pad.shape[1] // f, f).any(axis=(1, 3))
     return PlanGrid(origin=origin, resolution=resolution * f, cls=cls, clearance=clearance,
-                    traversable=traversable, radius=float(radius))
+                    traversable=traversable, radius=float(radius), low=near_low)
 
 
 def _clearance(obstacle: np.ndarray, resolution: float, f: int) -> np.ndarray:

@@ -19,9 +19,9 @@ is in free space and leaves the layer (:meth:`LowObstacles.clear_seen_free`), th
 occupancy grid clears the cells a beam passes through.
 
 The layer is a set of cells of ``resolution`` (m) in the map frame, each holding the first
-point that fell in it; the plan stamps them into the map image as occupied cells
-(:func:`stamp_image`). The SLAM map itself is left alone: it must stay the laser's for the
-scan matcher.
+point that fell in it; the plan makes the cells within r of them costly
+(``NavParams.low_cost``, :attr:`~controller.navigation.grid.PlanGrid.low`). The SLAM map
+itself is left alone: it must stay the laser's for the scan matcher.
 """
 
 from __future__ import annotations
@@ -153,16 +153,3 @@ def unexplained(points: np.ndarray, image: np.ndarray, origin: np.ndarray, resol
             ok &= ~hit
     return ok
 
-
-def stamp_image(image: np.ndarray, origin: np.ndarray, resolution: float,
-                points: np.ndarray | None) -> np.ndarray:
-    """A copy of the map image with the cells under ``points`` (K, 2) (m) occupied (255);
-    the image itself when there are none."""
-    if points is None or not len(points):
-        return image
-    h, w = image.shape
-    rc = np.floor((np.asarray(points, float) - origin) / resolution).astype(np.int64)[:, ::-1]
-    inside = (rc[:, 0] >= 0) & (rc[:, 0] < h) & (rc[:, 1] >= 0) & (rc[:, 1] < w)
-    out = np.array(image, copy=True)
-    out[rc[inside, 0], rc[inside, 1]] = 255
-    return out

@@ -25,7 +25,7 @@ import numpy as np
 
 from .grid import UNKNOWN_VALUE, crop_window, plan_grid
 from .local_check import BLOCKED, CheckResult, local_check
-from .low_layer import LowObstacles, Reading, stamp_image
+from .low_layer import LowObstacles, Reading
 from .params import NavParams
 from .planner import Plan, plan_to_frontier, plan_to_goal
 from .pure_pursuit import PurePursuit
@@ -77,19 +77,16 @@ def plan_job(kind: str, m: MapInput, start: np.ndarray, goal: np.ndarray | None,
     along the trailing links, an obstacle of ``body_radius`` (m) for the plan; the path may
     start up to ``snap`` (m) from ``start`` when the head itself is too near an obstacle (its
     own body); ``low`` (L, 2) obstacle points the map does not hold (:mod:`.low_layer`),
-    occupied cells for the plan. A plain function of its arguments, so that it can run in a
-    worker process."""
-    if low is not None and len(low):
-        m = MapInput(stamp_image(m.image, m.origin, m.resolution, low), m.origin, m.resolution,
-                     m.version)
+    costly cells for the plan (``low_cost``). A plain function of its arguments, so that it
+    can run in a worker process."""
     plan = _plan_once(kind, m, start, goal, tolerance, radius, p, exclude, body, body_radius,
-                      snap, p.plan_resolution)
+                      snap, p.plan_resolution, low)
     if kind == "goal" and not plan.ok and p.plan_resolution > 1.5 * m.resolution:
         # The coarse cells only speed the search up: a passage whose free band for the head's
         # centre is narrower than about one coarse cell has no coarse path. The map's own
         # cells decide (docs/autonomy.md §1.2).
         fine = _plan_once(kind, m, start, goal, tolerance, radius, p, exclude, body,
-                          body_radius, snap, m.resolution)
+                          body_radius, snap, m.resolution, low)
         fine.duration += plan.duration
         return fine if fine.ok else plan
     return plan
@@ -98,7 +95,7 @@ def plan_job(kind: str, m: MapInput, start: np.ndarray, goal: np.ndarray | None,
 def _plan_once(kind: str, m: MapInput, start: np.ndarray, goal: np.ndarray | None,
                tolerance: float, radius: float, p: NavParams, exclude: np.ndarray | None,
                body: np.ndarray | None, body_radius: float, snap: float,
-               plan_resolution: float) -> Plan:
+               plan_resolution: float, low: np.ndarray | None) -> Plan:
     f = max(1, int(round(plan_resolution / m.resolution)))
     known = m.image != UNKNOWN_VALUE
     points = [start] + ([goal] if goal is not None else [])
@@ -108,12 +105,14 @@ def _plan_once(kind: str, m: MapInput, start: np.ndarray, goal: np.ndarray | Non
     unknown = "untraversable" if kind == "explore" else p.unknown
     grid = plan_grid(m.image, m.origin, m.resolution, radius, plan_resolution, p.occupied,
                      unknown, window, hole_area=p.unknown_min_area, body=body,
-                     body_radius=body_radius, head=start)
+                     body_radius=body_radius, head=start, low=low)
     if kind == "explore":
         return plan_to_frontier(grid, start, p.frontier_min_size, p.clearance_soft,
-                                p.clearance_weight, exclude=exclude, snap=snap)
+                                p.clearance_weight, exclude=exclude, snap=snap,
+                                low_cost=p.low_cost)
     return plan_to_goal(grid, start, goal, tolerance, p.clearance_soft, p.clearance_weight,
-                        p.unknown_cost if p.unknown == "free" else 0.0, snap=snap)
+                        p.unknown_cost if p.unknown == "free" else 0.0, snap=snap,
+                        low_cost=p.low_cost)
 
 
 def body_points(q: np.ndarray, l: float, step: float = 0.0125) -> np.ndarray:

@@ -37,6 +37,14 @@ class NavParams:
     unknown_cost: float = _param(0.5, "", 0.0, 10.0, label="unknown cost")
     """Extra cost per metre through an unknown cell, relative to a free one (with unknown =
     'free'): the plan prefers what the map has seen."""
+    low_cost: float = _param(10.0, "", 0.0, 1000.0, label="low-layer cost")
+    """Extra cost per metre, relative to a free cell, where the head's centre would come
+    within r of a point of the low layer (link-sensor obstacles the map does not hold,
+    docs/autonomy.md §1.8): the plan goes round them when the way round is not more than
+    about this many times longer than the stretch it avoids, and through them where there is
+    no other way. A cost, not an obstacle: a cone sensor's point lies up to range × sin of its
+    half-angle beside what it saw, so the layer also holds points in free space; the local
+    check guards the head on the points it sees now."""
     occupied: float = _param(0.75, "", 0.5, 0.99, label="occupied above")
     """Occupancy probability above which a cell is an obstacle (the perception's threshold)."""
     clearance_soft: float = _param(0.3, "m", 0.0, 2.0, label="comfort clearance")

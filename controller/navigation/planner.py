@@ -74,12 +74,15 @@ def _shifted(h: int, w: int, dr: int, dc: int) -> tuple[tuple[slice, slice], tup
 
 
 def cell_costs(grid: PlanGrid, clearance_soft: float, clearance_weight: float,
-               unknown_cost: float = 0.0) -> np.ndarray:
-    """Cost multiplier per cell (H, W): ≥ 1 where traversable, inf elsewhere."""
+               unknown_cost: float = 0.0, low_cost: float = 0.0) -> np.ndarray:
+    """Cost multiplier per cell (H, W): ≥ 1 where traversable, inf elsewhere; ``low_cost``
+    more within r of the low layer (:attr:`PlanGrid.low`)."""
     span = max(clearance_soft - grid.radius, 1e-9)
     k = 1.0 + clearance_weight * np.clip((clearance_soft - grid.clearance) / span, 0.0, 1.0)
     if unknown_cost:
         k = k + unknown_cost * (grid.cls == UNKNOWN)
+    if low_cost and grid.low is not None:
+        k = k + low_cost * grid.low
     return np.where(grid.traversable, k, np.inf)
 
 
@@ -157,7 +160,11 @@ def smooth(grid: PlanGrid, cells: np.ndarray, clearance_soft: float, window: int
     pts = grid.center_of(np.stack(np.divmod(cells, grid.shape[1]), axis=1))
     if ends is not None:
         pts[0], pts[-1] = ends
-    trav = grid.traversable.ravel()
+    trav = grid.traversable.copy()
+    if grid.low is not None:  # a shortcut may not cross the low layer where the path did not
+        trav &= ~grid.low
+        trav.ravel()[cells] = grid.traversable.ravel()[cells]
+    trav = trav.ravel()
     clr = np.minimum(grid.clearance.ravel(), clearance_soft)
     path_clr = clr[cells]
     keep = [0]
@@ -197,7 +204,7 @@ def _length(path: np.ndarray) -> float:
 
 def plan_to_goal(grid: PlanGrid, start_xy, goal_xy, tolerance: float, clearance_soft: float,
                  clearance_weight: float, unknown_cost: float = 0.0,
-                 snap: float = 0.3) -> Plan:
+                 snap: float = 0.3, low_cost: float = 0.0) -> Plan:
     """A path from the head at ``start_xy`` to ``goal_xy`` (map, m).
 
     The goal may move to the nearest traversable cell within ``tolerance`` (m) of it, the
@@ -219,7 +226,7 @@ def plan_to_goal(grid: PlanGrid, start_xy, goal_xy, tolerance: float, clearance_
         return fail(f"the head is boxed in: no free cell within {snap:.2f} m")
     w = grid.shape[1]
     source, start = int(goal_rc[0] * w + goal_rc[1]), int(start_rc[0] * w + start_rc[1])
-    G = graph(grid, cell_costs(grid, clearance_soft, clearance_weight, unknown_cost))
+    G = graph(grid, cell_costs(grid, clearance_soft, clearance_weight, unknown_cost, low_cost))
     dist, pred = dijkstra(G, directed=True, indices=source, return_predecessors=True)
     if not np.isfinite(dist[start]):
         return fail("no path: the goal cannot be reached through the free cells of the map")
@@ -241,7 +248,8 @@ def frontier_cells(grid: PlanGrid) -> np.ndarray:
 
 def plan_to_frontier(grid: PlanGrid, start_xy, min_size: float, clearance_soft: float,
                      clearance_weight: float, exclude: np.ndarray | None = None,
-                     exclude_radius: float = 0.3, snap: float = 0.3) -> Plan:
+                     exclude_radius: float = 0.3, snap: float = 0.3,
+                     low_cost: float = 0.0) -> Plan:
     """A path from the head to the nearest reachable frontier (frontier-based exploration,
     Yamauchi 1997): clusters of frontier cells (8-connected) at least ``min_size`` (m) long,
     reachable through mapped free cells; the target is the cluster's cell the head reaches
@@ -263,7 +271,7 @@ def plan_to_frontier(grid: PlanGrid, start_xy, min_size: float, clearance_soft: 
         return plan
     w = grid.shape[1]
     source = int(start_rc[0] * w + start_rc[1])
-    G = graph(grid, cell_costs(grid, clearance_soft, clearance_weight))
+    G = graph(grid, cell_costs(grid, clearance_soft, clearance_weight, low_cost=low_cost))
     dist, pred = dijkstra(G, directed=True, indices=source, return_predecessors=True)
     dist = dist.reshape(grid.shape)
     best, best_d, reachable = None, np.inf, 0
