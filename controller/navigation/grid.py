@@ -110,14 +110,18 @@ def stamp(shape: tuple[int, int], origin: np.ndarray, resolution: float, points:
 def clear_ahead(mask: np.ndarray, origin: np.ndarray, resolution: float, rear: np.ndarray,
                 head: np.ndarray, radius: float) -> None:
     """Clear, in place, the cells of ``mask`` (H, W) whose centre lies ahead of the line
-    through ``rear`` (2,) square to ``head − rear`` and within ``radius`` (m) of ``rear``."""
+    through ``rear`` (2,) square to ``head − rear`` and within ``radius`` (m) of ``rear``, plus
+    what :func:`stamp` adds to a point's reach (half a cell, and its cell's offset)."""
     forward = head - rear
     norm = float(np.linalg.norm(forward))
     if norm < 1e-9 or not mask.any():
         return
     rows, cols = np.nonzero(mask)
     rel = origin + (np.stack([cols, rows], axis=1) + 0.5) * resolution - rear
-    ahead = (rel @ (forward / norm) > 0.0) & (np.hypot(rel[:, 0], rel[:, 1]) <= radius + resolution)
+    # the stamp reaches radius + half a cell past a point's cell, whose centre may be √½ of
+    # a cell from the point: clear all of that, or specks are left at the rim
+    reach = radius + (0.5 + np.sqrt(0.5)) * resolution + 1e-9
+    ahead = (rel @ (forward / norm) > 0.0) & (np.hypot(rel[:, 0], rel[:, 1]) <= reach)
     mask[rows[ahead], cols[ahead]] = False
 
 

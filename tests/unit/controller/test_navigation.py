@@ -546,3 +546,26 @@ def test_a_cone_that_reads_past_a_low_point_clears_it():
     left = {tuple(p) for p in low.points}
     assert left == {(1.0, 1.3), (1.5, 1.0)}  # outside the cone (31°); beyond the range
     assert len(low.add(pts, img, np.zeros(2), RES)) == 1  # seen again: it comes back
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.3, 0.8, 2.0])
+def test_a_straight_body_leaves_nothing_ahead_of_the_head(yaw):
+    """With links 2..n straight behind the head, every cell of their band lies behind the
+    head's rear end or within the cleared half-disc: nothing of it is left in front. The
+    half-disc was cleared to 0.25 m + one cell while the stamp reaches half a cell past a
+    point's cell; the specks left at its rim, inflated by r, closed pipe-103's 0.3 m pipe in
+    front of the head (no path)."""
+    from controller.navigation.grid import OCCUPIED, plan_grid
+    from controller.navigation.navigator import body_points
+
+    res = 0.025
+    img = np.full((80, 80), FREE_V, np.uint8)
+    q = np.concatenate([[1.0, 1.0, yaw + np.pi], np.zeros(8)])
+    body = body_points(q, 0.05)
+    nav = Navigator(0.05, 0.05, NavParams())
+    g = plan_grid(img, np.zeros(2), res, nav.radius, res, body=body,
+                  body_radius=nav.body_radius, head=q[:2])
+    rows, cols = np.nonzero(g.cls == OCCUPIED)
+    rel = g.center_of(np.stack([rows, cols], 1)) - body[0]
+    forward = np.array([np.cos(yaw), np.sin(yaw)])
+    assert len(rows) and np.all(rel @ forward <= 1e-9), np.max(rel @ forward)
