@@ -4,11 +4,13 @@ The SLAM map holds what the laser sees at its plane (0.08 m); a box lower than t
 glass pane, is free space on the map, and a plan on the map alone drives the head into it.
 The link range sensors (0.03 m, case 1 of the paper) do see it. :class:`LowObstacles` keeps
 their points that the map does not explain: a sensed point becomes part of this layer when
-the map cell under it has been seen and no occupied map cell lies within ``explained``
-(m) of it. A point the laser explains stays the map's business: the map also forgets it when
+no map cell within ``explained`` (m) of it is more likely occupied than free, and leaves it
+when the map comes to explain it (:meth:`LowObstacles.forget_explained`: a wall first sensed
+where the laser had not looked; a glass pane, which the laser never maps, stays). A point
+the laser explains stays the map's business: the map also forgets it when
 the obstacle moves away (the laser sees through where it was), which this layer could not
-(a single ray rarely crosses the same place again). So a moving box, which is tall, never
-enters the layer, and a low box, which the laser never sees, stays in it.
+(a single ray rarely crosses the same place again). So a moving box, which is tall, leaves
+the layer as soon as the laser maps it, and a low box, which the laser never sees, stays.
 
 A link sensor is a cone (the VL53L0X's 25°), and its point is placed on the cone's axis at
 the range read, so a point may lie up to range × sin(half-angle) beside the obstacle it
@@ -29,8 +31,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
-from .grid import UNKNOWN_VALUE
 
 
 @dataclass(frozen=True)
@@ -99,6 +99,22 @@ class LowObstacles:
         self._points = np.array(list(self._cells.values())).reshape(-1, 2)
         return int(free.sum())
 
+    def forget_explained(self, image: np.ndarray, origin: np.ndarray,
+                         map_resolution: float) -> int:
+        """Remove the points the map now explains (it has mapped the obstacle since: a wall
+        first sensed in the laser's blind sector); returns how many left."""
+        if not self._cells:
+            return 0
+        keep = unexplained(self._points, image, origin, map_resolution, self.explained,
+                           self.occupied)
+        if keep.all():
+            return 0
+        keys = list(self._cells)
+        for k in np.flatnonzero(~keep):
+            del self._cells[keys[k]]
+        self._points = np.array(list(self._cells.values())).reshape(-1, 2)
+        return int((~keep).sum())
+
     def clear(self) -> None:
         self._cells.clear()
         self._points = np.zeros((0, 2))
@@ -131,15 +147,12 @@ class LowObstacles:
 
 def unexplained(points: np.ndarray, image: np.ndarray, origin: np.ndarray, resolution: float,
                 explained: float, occupied: float) -> np.ndarray:
-    """(K,) bool: the map cell under each point (K, 2) (m) was seen, and no occupied map
-    cell's centre lies within ``explained`` + half a cell of it (the laser does not see
-    the obstacle the point lies on)."""
+    """(K,) bool: no occupied map cell's centre lies within ``explained`` + half a cell of
+    each point (K, 2) (m): the laser does not see the obstacle the point lies on."""
     image = np.asarray(image)
     h, w = image.shape
     rc = np.floor((points - origin) / resolution).astype(np.int64)[:, ::-1]
-    inside = (rc[:, 0] >= 0) & (rc[:, 0] < h) & (rc[:, 1] >= 0) & (rc[:, 1] < w)
-    ok = inside.copy()
-    ok[inside] = image[rc[inside, 0], rc[inside, 1]] != UNKNOWN_VALUE
+    ok = np.ones(len(points), bool)
     n = int(np.ceil(explained / resolution))
     reach = explained + 0.5 * resolution
     for dr in range(-n, n + 1):

@@ -215,6 +215,7 @@ class Navigator:
         self._target: np.ndarray | None = None
         self._visited: list[np.ndarray] = []
         self._blocked_since: float | None = None
+        self._stalled_since: float | None = None
         self._paused_from = DRIVING
         self._body: np.ndarray | None = None
         self.low = LowObstacles()
@@ -285,6 +286,7 @@ class Navigator:
                                 replans=0, mapped_area=self.report.mapped_area)
         self._pilot, self._future, self._target = None, None, goal
         self._plan_map_version, self._blocked_since = None, None
+        self._stalled_since = None
 
     # -- the step --------------------------------------------------------------------------
     def update(self, t: float, w: np.ndarray, points: np.ndarray, map_input: MapInput | None,
@@ -367,6 +369,17 @@ class Navigator:
                           "for the head")
             return 0.0, 0.0
         self._blocked_since = None
+        if res.v_t <= 0.0 < desired[0]:  # it may only turn on the spot: no forward move left
+            if self._stalled_since is None:
+                self._stalled_since = t
+                if rep.task != "path" and self._future is None:
+                    self._request(w, replan=True)
+            elif t - self._stalled_since >= p.blocked_timeout:
+                self.stop(BLOCKED_REASON, f"no forward move for {p.blocked_timeout:g} s: the "
+                          "local check lets the head only turn on the spot")
+                return 0.0, 0.0
+        else:
+            self._stalled_since = None
         rep.state, rep.reason, rep.message = DRIVING, None, ""
         return res.v_t, res.v_r
 
@@ -430,9 +443,10 @@ class Navigator:
         rep = self.report
         if rep.task not in ("goal", "explore") or rep.state == STOPPED or self._future is not None:
             return
+        m = self._map
+        self.low.forget_explained(m.image, m.origin, m.resolution)
         if self._pilot is None:
             return
-        m = self._map
         if path_blocked(m, self._pilot.remaining(), self.radius, self.params.occupied):
             self._request(w, replan=True)
             return

@@ -569,3 +569,23 @@ def test_a_straight_body_leaves_nothing_ahead_of_the_head(yaw):
     rel = g.center_of(np.stack([rows, cols], 1)) - body[0]
     forward = np.array([np.cos(yaw), np.sin(yaw)])
     assert len(rows) and np.all(rel @ forward <= 1e-9), np.max(rel @ forward)
+
+
+def test_a_head_that_may_only_turn_on_the_spot_replans_and_then_stops():
+    """A point right in front of the head (a glass wall the map shows as unknown): every
+    forward arc is refused and the check only lets the head turn on the spot, which it did
+    for the whole 200 s of corridor-105 ("steered", never "blocked"). Now that asks for a
+    new plan at once and stops with ``blocked`` after ``blocked_timeout``."""
+    nav = Navigator(L, HW, NavParams(plan_resolution=RES))
+    nav.start_goal((5.5, 1.0))
+    w = np.array([0.5, 1.0, np.pi])
+    m = corridor_map()
+    pts = np.array([[0.58, 1.0 + dy] for dy in np.linspace(-0.06, 0.06, 13)])
+    v_t, v_r = nav.update(0.0, w, pts, m)
+    assert v_t == 0.0 and v_r != 0.0 and nav.report.check.verdict == STEERED
+    assert nav.report.replans == 1
+    t = 0.0
+    while nav.report.state != "stopped" and t < 10.0:
+        t += 0.05
+        nav.update(t, w, pts, m)
+    assert nav.report.reason == "blocked" and 5.0 <= t < 5.2, (nav.report.reason, t)
