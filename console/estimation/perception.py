@@ -183,11 +183,6 @@ class Perception:
             return self.oracle._cache or ObstacleSet.empty()
         return self._fuse(*self._latest)
 
-    def sensed(self) -> ObstacleSet:
-        """The link sensors' latest points (remembered ``memory`` s), whatever the case in use;
-        empty without link sensors."""
-        return self._latest[0] or ObstacleSet.empty()
-
     def map_snapshot(self):
         return None if self.map_source is None else self.map_source.map_snapshot()
 

@@ -217,7 +217,6 @@ class AutonomySource:
         self._cmd = nav.update(self.loop.sim_time(), w, points, self._map_input(),
                                engaged=engaged, w_follow=follow,
                                body=body_points(last.q, self.loop.robot.l),
-                               sensed=self.loop.perception.sensed().points_map,
                                reading=self._reading())
         rep = nav.report
         if engaged and rep.check is not None and rep.state in ("driving", "blocked"):

@@ -49,6 +49,13 @@ class Reading:
     """(S,) how much nearer than its range a point must be to count as seen free (m): the
     range noise and a cell."""
 
+    def points(self) -> tuple[np.ndarray, np.ndarray]:
+        """The reading's points (K, 2) (m, on the cone axes at the ranges read) and how far
+        beside the obstacle each may lie (K,) (m): range × sin(half-angle)."""
+        ok = np.isfinite(self.ranges)
+        r = self.ranges[ok]
+        return self.origins[ok] + r[:, None] * self.directions[ok], r * np.sin(self.half_angle)
+
 
 class LowObstacles:
     """Link-sensor points (map frame, m) that the SLAM map does not explain (module docstring).
@@ -67,6 +74,7 @@ class LowObstacles:
                  occupied: float = 0.5):
         self.resolution, self.explained, self.occupied = resolution, explained, occupied
         self._cells: dict[tuple[int, int], np.ndarray] = {}
+        self._spread: dict[tuple[int, int], float] = {}
         self._points = np.zeros((0, 2))
 
     def __len__(self) -> int:
@@ -91,13 +99,17 @@ class LowObstacles:
         d = np.hypot(v[..., 0], v[..., 1])
         inside = np.einsum("ksd,sd->ks", v, u) >= np.cos(reading.half_angle) * d
         free = np.any(inside & (d < reach[None]), axis=1)
-        if not free.any():
+        return self._drop(free)
+
+    def _drop(self, mask: np.ndarray) -> int:
+        """Remove the points where ``mask`` (K,) over :attr:`points` is True."""
+        if not mask.any():
             return 0
         keys = list(self._cells)
-        for k in np.flatnonzero(free):
-            del self._cells[keys[k]]
+        for k in np.flatnonzero(mask):
+            del self._cells[keys[k]], self._spread[keys[k]]
         self._points = np.array(list(self._cells.values())).reshape(-1, 2)
-        return int(free.sum())
+        return int(mask.sum())
 
     def forget_explained(self, image: np.ndarray, origin: np.ndarray,
                          map_resolution: float) -> int:
@@ -107,39 +119,52 @@ class LowObstacles:
             return 0
         keep = unexplained(self._points, image, origin, map_resolution, self.explained,
                            self.occupied)
-        if keep.all():
-            return 0
-        keys = list(self._cells)
-        for k in np.flatnonzero(~keep):
-            del self._cells[keys[k]]
-        self._points = np.array(list(self._cells.values())).reshape(-1, 2)
-        return int((~keep).sum())
+        return self._drop(~keep)
 
     def clear(self) -> None:
         self._cells.clear()
+        self._spread.clear()
         self._points = np.zeros((0, 2))
 
+    def hard(self, spread: float) -> np.ndarray:
+        """(H, 2) the points seen from near enough that they lie at most ``spread`` (m)
+        beside their obstacle: the plan may treat them as obstacles."""
+        keep = [p for k, p in self._cells.items() if self._spread[k] <= spread]
+        return np.array(keep).reshape(-1, 2)
+
     def add(self, sensed: np.ndarray, image: np.ndarray, origin: np.ndarray,
-            map_resolution: float) -> np.ndarray:
+            map_resolution: float, spread: np.ndarray | None = None) -> np.ndarray:
         """Add the points of ``sensed`` (K, 2) (m) that the map (``image`` (H, W) occupancy
         × 255, 127 unknown, lower-left corner ``origin`` (2,), cells of ``map_resolution``)
-        does not explain. Returns the (N, 2) points that are new to the layer."""
+        does not explain; ``spread`` (K,) (m) how far beside its obstacle each may lie
+        (default: unknown, inf). A cell keeps the smallest spread it was seen with. Returns
+        the (N, 2) points that are new to the layer."""
         sensed = np.asarray(sensed, float).reshape(-1, 2)
-        sensed = sensed[np.all(np.isfinite(sensed), axis=1)]
+        spread = np.full(len(sensed), np.inf) if spread is None else np.asarray(spread, float)
+        fin = np.all(np.isfinite(sensed), axis=1)
+        sensed, spread = sensed[fin], spread[fin]
         if not len(sensed):
             return np.zeros((0, 2))
         keys = np.floor(sensed / self.resolution).astype(np.int64)
-        new = np.array([tuple(k) not in self._cells for k in keys], bool)
+        new = np.zeros(len(keys), bool)
+        for i, k in enumerate(map(tuple, keys.tolist())):
+            if k in self._cells:
+                self._spread[k] = min(self._spread[k], float(spread[i]))
+            else:
+                new[i] = True
         if not new.any():
             return np.zeros((0, 2))
-        cand, ckeys = sensed[new], keys[new]
+        cand, ckeys, cspread = sensed[new], keys[new], spread[new]
         keep = unexplained(cand, image, origin, map_resolution, self.explained, self.occupied)
         added = []
-        for p, k in zip(cand[keep], ckeys[keep], strict=True):
+        for p, k, sp in zip(cand[keep], ckeys[keep], cspread[keep], strict=True):
             key = (int(k[0]), int(k[1]))
             if key not in self._cells:
                 self._cells[key] = p
+                self._spread[key] = float(sp)
                 added.append(p)
+            else:
+                self._spread[key] = min(self._spread[key], float(sp))
         if added:
             self._points = np.array(list(self._cells.values()))
         return np.array(added).reshape(-1, 2)
@@ -166,3 +191,14 @@ def unexplained(points: np.ndarray, image: np.ndarray, origin: np.ndarray, resol
             ok &= ~hit
     return ok
 
+
+
+def stamp_image(image: np.ndarray, origin: np.ndarray, resolution: float,
+                points: np.ndarray) -> np.ndarray:
+    """A copy of the map image with the cells under ``points`` (K, 2) (m) occupied (255)."""
+    h, w = image.shape
+    rc = np.floor((np.asarray(points, float) - origin) / resolution).astype(np.int64)[:, ::-1]
+    inside = (rc[:, 0] >= 0) & (rc[:, 0] < h) & (rc[:, 1] >= 0) & (rc[:, 1] < w)
+    out = np.array(image, copy=True)
+    out[rc[inside, 0], rc[inside, 1]] = 255
+    return out

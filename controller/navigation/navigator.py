@@ -25,7 +25,7 @@ import numpy as np
 
 from .grid import UNKNOWN_VALUE, crop_window, plan_grid
 from .local_check import BLOCKED, CheckResult, local_check
-from .low_layer import LowObstacles, Reading
+from .low_layer import LowObstacles, Reading, stamp_image
 from .params import NavParams
 from .planner import Plan, plan_to_frontier, plan_to_goal
 from .pure_pursuit import PurePursuit
@@ -71,14 +71,19 @@ def _inline(fn: Callable, *args: Any) -> _Done:
 def plan_job(kind: str, m: MapInput, start: np.ndarray, goal: np.ndarray | None,
              tolerance: float, radius: float, p: NavParams,
              exclude: np.ndarray | None = None, body: np.ndarray | None = None,
-             body_radius: float = 0.0, snap: float = 0.3, low: np.ndarray | None = None) -> Plan:
+             body_radius: float = 0.0, snap: float = 0.3, low: np.ndarray | None = None,
+             low_hard: np.ndarray | None = None) -> Plan:
     """Build the planning grid of map ``m`` and plan from ``start`` (2,) to ``goal`` (kind
     "goal") or to the nearest reachable frontier (kind "explore"); ``body`` (K, 2) points
     along the trailing links, an obstacle of ``body_radius`` (m) for the plan; the path may
     start up to ``snap`` (m) from ``start`` when the head itself is too near an obstacle (its
     own body); ``low`` (L, 2) obstacle points the map does not hold (:mod:`.low_layer`),
-    costly cells for the plan (``low_cost``). A plain function of its arguments, so that it
-    can run in a worker process."""
+    costly cells for the plan (``low_cost``), and of those ``low_hard`` (H, 2), seen from so
+    near that they are obstacles. A plain function of its arguments, so that it can run in
+    a worker process."""
+    if low_hard is not None and len(low_hard):
+        m = MapInput(stamp_image(m.image, m.origin, m.resolution, low_hard), m.origin,
+                     m.resolution, m.version)
     plan = _plan_once(kind, m, start, goal, tolerance, radius, p, exclude, body, body_radius,
                       snap, p.plan_resolution, low)
     if kind == "goal" and not plan.ok and p.plan_resolution > 1.5 * m.resolution:
@@ -313,8 +318,11 @@ class Navigator:
                 self._on_map_change(w)
         if rep.task is None or rep.state == STOPPED:
             return 0.0, 0.0
-        if sensed is not None and len(sensed) and self._map is not None:
-            self._on_sensed(w, sensed)
+        if self._map is not None:
+            if sensed is not None and len(sensed):
+                self._on_sensed(w, sensed)
+            if reading is not None:
+                self._on_sensed(w, *reading.points())
         if reading is not None:
             self.low.clear_seen_free(reading)
         self._collect()
@@ -393,7 +401,8 @@ class Navigator:
         self._future = self.submit(plan_job, kind, self._map, w[:2].copy(),
                                    None if kind == "explore" else rep.goal, self._tolerance,
                                    self.radius, self.params, exclude, self._body,
-                                   self.body_radius, self.snap, self.low.points.copy())
+                                   self.body_radius, self.snap, self.low.points.copy(),
+                                   self.low.hard(self.params.margin))
         self._plan_map_version = self._map.version
         if replan:
             rep.replans += 1
@@ -425,11 +434,12 @@ class Navigator:
         if rep.state == PLANNING:
             rep.state = DRIVING
 
-    def _on_sensed(self, w: np.ndarray, sensed: np.ndarray) -> None:
+    def _on_sensed(self, w: np.ndarray, sensed: np.ndarray,
+                   spread: np.ndarray | None = None) -> None:
         """New link-sensor points the map does not explain: replan if one lies nearer than r
         to the rest of the path (docs/autonomy.md §1.8)."""
         m = self._map
-        new = self.low.add(sensed, m.image, m.origin, m.resolution)
+        new = self.low.add(sensed, m.image, m.origin, m.resolution, spread)
         if not len(new) or self._pilot is None or self._future is not None \
                 or self.report.task not in ("goal", "explore"):
             return

@@ -589,3 +589,23 @@ def test_a_head_that_may_only_turn_on_the_spot_replans_and_then_stops():
         t += 0.05
         nav.update(t, w, pts, m)
     assert nav.report.reason == "blocked" and 5.0 <= t < 5.2, (nav.report.reason, t)
+
+
+def test_points_read_from_near_are_obstacles_far_ones_a_cost():
+    """A cone's point lies up to range × sin(half-angle) beside what it saw: read from
+    within margin / sin(12.5°) = 0.09 m it is an obstacle for the plan, from farther a cost.
+    A wall of such points across the corridor: no path when they were read from near, a
+    path through it (the only way) when from far."""
+    from controller.navigation.low_layer import LowObstacles
+
+    m = corridor_map()
+    wall = np.stack([np.full(40, 3.0), np.linspace(0.1, 1.9, 40)], axis=1)
+    p = NavParams(plan_resolution=RES)
+    nav = Navigator(L, HW, p)
+    for spread, ok in [(0.08 * np.sin(np.radians(12.5)), False), (0.4 * np.sin(np.radians(12.5)), True)]:
+        low = LowObstacles()
+        low.add(wall, m.image, m.origin, m.resolution, np.full(len(wall), spread))
+        assert len(low.hard(p.margin)) == (0 if ok else len(low))
+        plan = plan_job("goal", m, np.array([0.5, 1.0]), np.array([5.5, 1.0]), 0.1,
+                        nav.radius, p, low=low.points, low_hard=low.hard(p.margin))
+        assert plan.ok == ok, (spread, plan.message)
