@@ -206,12 +206,9 @@ def plan_grid(image: np.ndarray, origin, resolution: float, radius: float,
     if unknown != "free":
         traversable &= cls == FREE
     near_low = None
-    if low is not None and len(low):
-        m = stamp(image.shape, origin, resolution, low, radius)
-        h, w = image.shape
-        pad = np.zeros((-(-h // f) * f, -(-w // f) * f), bool)
-        pad[:h, :w] = m
-        near_low = pad.reshape(pad.shape[0] // f, f, pad.shape[1] // f, f).any(axis=(1, 3))
+    if low is not None and len(low):  # measured like the map's obstacles: at cell centres
+        near_low = _clearance(stamp(image.shape, origin, resolution, low, 0.0), resolution,
+                              f) < radius
     return PlanGrid(origin=origin, resolution=resolution * f, cls=cls, clearance=clearance,
                     traversable=traversable, radius=float(radius), low=near_low)
 

@@ -33,7 +33,7 @@ from scipy import ndimage
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from .grid import FREE, UNKNOWN, PlanGrid
+from .grid import FREE, OCCUPIED, UNKNOWN, PlanGrid
 
 _DIRS = np.array([(0, 1), (1, 0), (0, -1), (-1, 0), (1, 1), (1, -1), (-1, 1), (-1, -1)])
 _STEP = np.array([1.0, 1.0, 1.0, 1.0, np.sqrt(2), np.sqrt(2), np.sqrt(2), np.sqrt(2)])
@@ -108,8 +108,11 @@ def graph(grid: PlanGrid, costs: np.ndarray) -> csr_matrix:
     return csr_matrix((weight.reshape(-1, 8)[flat], cols, indptr), shape=(h * w, h * w))
 
 
-def _nearest_traversable(grid: PlanGrid, xy: np.ndarray, within: float) -> np.ndarray | None:
-    """The traversable cell (row, col) nearest to point ``xy`` within ``within`` m, or None."""
+def _nearest_traversable(grid: PlanGrid, xy: np.ndarray, within: float,
+                         sight: bool = False) -> np.ndarray | None:
+    """The traversable cell (row, col) nearest to point ``xy`` within ``within`` m, or None;
+    with ``sight``, only one the straight line from ``xy`` reaches without crossing an
+    occupied cell (the head's start: it may not jump through the wall it stands at)."""
     rc = grid.cell_of(xy)
     n = int(np.ceil(within / grid.resolution)) + 1
     r0, c0 = max(rc[0] - n, 0), max(rc[1] - n, 0)
@@ -121,8 +124,19 @@ def _nearest_traversable(grid: PlanGrid, xy: np.ndarray, within: float) -> np.nd
         return None
     cells = np.stack([rows + r0, cols + c0], axis=1)
     d = np.linalg.norm(grid.center_of(cells) - xy, axis=1)
-    k = int(np.argmin(d))
-    return cells[k] if d[k] <= within else None
+    if not sight:
+        k = int(np.argmin(d))
+        return cells[k] if d[k] <= within else None
+    for k in np.argsort(d):  # nearest first, but not through an obstacle cell
+        if d[k] > within:
+            return None
+        n = max(2, int(np.ceil(d[k] / (0.5 * grid.resolution))) + 1)
+        seg = xy + np.linspace(0.0, 1.0, n)[:, None] * (grid.center_of(cells[k]) - xy)
+        rc = grid.cell_of(seg)
+        rc = rc[grid.inside(rc)]
+        if not np.any(grid.cls[rc[:, 0], rc[:, 1]] == OCCUPIED):
+            return cells[k]
+    return None
 
 
 def _chain(pred: np.ndarray, start: int, source: int) -> np.ndarray:
@@ -221,7 +235,7 @@ def plan_to_goal(grid: PlanGrid, start_xy, goal_xy, tolerance: float, clearance_
     if goal_rc is None:
         return fail("the goal is inside an obstacle or closer to one than the inflation "
                     f"radius {grid.radius:.3f} m (nothing free within {tolerance:.2f} m)")
-    start_rc = _nearest_traversable(grid, start_xy, snap)
+    start_rc = _nearest_traversable(grid, start_xy, snap, sight=True)
     if start_rc is None:
         return fail(f"the head is boxed in: no free cell within {snap:.2f} m")
     w = grid.shape[1]
@@ -264,7 +278,7 @@ def plan_to_frontier(grid: PlanGrid, start_xy, min_size: float, clearance_soft: 
     big = np.flatnonzero(sizes * grid.resolution >= max(min_size, 1e-9))
     big = big[big > 0]
     plan = Plan("no_path", "", frontiers=len(big))
-    start_rc = _nearest_traversable(grid, start_xy, snap)
+    start_rc = _nearest_traversable(grid, start_xy, snap, sight=True)
     if start_rc is None:
         plan.message = f"the head is boxed in: no free cell within {snap:.2f} m"
         plan.duration = time.perf_counter() - t0

@@ -609,3 +609,35 @@ def test_points_read_from_near_are_obstacles_far_ones_a_cost():
         plan = plan_job("goal", m, np.array([0.5, 1.0]), np.array([5.5, 1.0]), 0.1,
                         nav.radius, p, low=low.points, low_hard=low.hard(p.margin))
         assert plan.ok == ok, (spread, plan.message)
+
+
+def test_the_start_does_not_snap_through_the_wall_the_head_stands_at():
+    """A head nearer than r to obstacles starts its path at the nearest traversable cell,
+    but not one behind a wall: corridor-105's head, stopped 0.03 m from a glass wall with its
+    body behind it, planned from a cell on the far side of the wall and drove at it again."""
+    from controller.navigation.grid import OCCUPIED
+    from controller.navigation.planner import _nearest_traversable
+
+    text = """
+    ..............
+    ..............
+    ..............
+    ##############
+    ..............
+    ..###.........
+    ..............
+    ..............
+    """
+    img = image(text)
+    g = grid_of(img, radius=0.06)
+    head = centre(img, 4, 3)
+
+    def through_wall(rc) -> bool:
+        seg = head + np.linspace(0, 1, 50)[:, None] * (g.center_of(rc) - head)
+        cells = g.cell_of(seg)
+        return bool(np.any(g.cls[cells[:, 0], cells[:, 1]] == OCCUPIED))
+
+    blind = _nearest_traversable(g, head, 0.3)
+    seen = _nearest_traversable(g, head, 0.3, sight=True)
+    assert blind is not None and through_wall(blind)
+    assert seen is not None and not through_wall(seen)
