@@ -378,14 +378,12 @@ class Navigator:
             return 0.0, 0.0
         self._blocked_since = None
         if res.v_t <= 0.0 < desired[0]:  # it may only turn on the spot: no forward move left
-            if self._stalled_since is None:
+            # plan again when that starts and every blocked_timeout while it lasts; it does
+            # not stop the task: a moving box that stands in the way passes
+            if self._stalled_since is None or t - self._stalled_since >= p.blocked_timeout:
                 self._stalled_since = t
                 if rep.task != "path" and self._future is None:
                     self._request(w, replan=True)
-            elif t - self._stalled_since >= p.blocked_timeout:
-                self.stop(BLOCKED_REASON, f"no forward move for {p.blocked_timeout:g} s: the "
-                          "local check lets the head only turn on the spot")
-                return 0.0, 0.0
         else:
             self._stalled_since = None
         rep.state, rep.reason, rep.message = DRIVING, None, ""

@@ -571,11 +571,13 @@ def test_a_straight_body_leaves_nothing_ahead_of_the_head(yaw):
     assert len(rows) and np.all(rel @ forward <= 1e-9), np.max(rel @ forward)
 
 
-def test_a_head_that_may_only_turn_on_the_spot_replans_and_then_stops():
+def test_a_head_that_may_only_turn_on_the_spot_plans_again():
     """A point right in front of the head (a glass wall the map shows as unknown): every
     forward arc is refused and the check only lets the head turn on the spot, which it did
-    for the whole 200 s of corridor-105 ("steered", never "blocked"). Now that asks for a
-    new plan at once and stops with ``blocked`` after ``blocked_timeout``."""
+    for the whole 200 s of corridor-105 ("steered", never "blocked", so never a new plan).
+    Now that asks for a new plan at once and again every ``blocked_timeout`` while it lasts;
+    it does not end the task (moving-102 waited for a box that stood in the way, then went
+    on)."""
     nav = Navigator(L, HW, NavParams(plan_resolution=RES))
     nav.start_goal((5.5, 1.0))
     w = np.array([0.5, 1.0, np.pi])
@@ -585,10 +587,12 @@ def test_a_head_that_may_only_turn_on_the_spot_replans_and_then_stops():
     assert v_t == 0.0 and v_r != 0.0 and nav.report.check.verdict == STEERED
     assert nav.report.replans == 1
     t = 0.0
-    while nav.report.state != "stopped" and t < 10.0:
+    while t < 11.0:
         t += 0.05
         nav.update(t, w, pts, m)
-    assert nav.report.reason == "blocked" and 5.0 <= t < 5.2, (nav.report.reason, t)
+    assert nav.report.state == "driving" and nav.report.replans == 3, nav.report
+    nav.update(t + 0.05, w, np.zeros((0, 2)), m)  # the way is free again: it drives
+    assert nav.report.check.verdict == CLEAR and nav.report.check.v_t > 0
 
 
 def test_points_read_from_near_are_obstacles_far_ones_a_cost():
