@@ -92,7 +92,8 @@ def bench_nav(quick: bool = False) -> dict:
         lambda: plan_job("goal", m, start, goal, 0.1, radius, fine), rep, clock=time.process_time), 2)
     g = plan_grid(img, (0.0, 0.0), RES, radius, RES, unknown="free")
     costs = cell_costs(g, p.clearance_soft, p.clearance_weight)
-    s_rc, g_rc = _nearest_traversable(g, start, 0.1), _nearest_traversable(g, goal, 0.1)
+    s_rc = _nearest_traversable(g, start, 0.3, sight=True)  # the start plan_to_goal takes
+    g_rc = _nearest_traversable(g, goal, 0.1)
     fast = plan_to_goal(g, start, goal, 0.1, p.clearance_soft, p.clearance_weight)
     ref_cost, _ = search_reference(g, costs, s_rc, g_rc)
     out["search_same_cost"] = bool(np.isclose(fast.cost, ref_cost, rtol=1e-9))
