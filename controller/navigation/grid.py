@@ -48,6 +48,9 @@ class PlanGrid:
     """(H, W) bool: the head's centre may be in this cell."""
     radius: float
     """Inflation radius r (m) the grid was built with."""
+    low: np.ndarray | None = None
+    """(H, W) bool or None: the head's centre here would come within r of a point of the
+    low layer (link-sensor obstacles the map does not hold, docs/autonomy.md §1.8)."""
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -107,14 +110,18 @@ def stamp(shape: tuple[int, int], origin: np.ndarray, resolution: float, points:
 def clear_ahead(mask: np.ndarray, origin: np.ndarray, resolution: float, rear: np.ndarray,
                 head: np.ndarray, radius: float) -> None:
     """Clear, in place, the cells of ``mask`` (H, W) whose centre lies ahead of the line
-    through ``rear`` (2,) square to ``head − rear`` and within ``radius`` (m) of ``rear``."""
+    through ``rear`` (2,) square to ``head − rear`` and within ``radius`` (m) of ``rear``, plus
+    what :func:`stamp` adds to a point's reach (half a cell, and its cell's offset)."""
     forward = head - rear
     norm = float(np.linalg.norm(forward))
     if norm < 1e-9 or not mask.any():
         return
     rows, cols = np.nonzero(mask)
     rel = origin + (np.stack([cols, rows], axis=1) + 0.5) * resolution - rear
-    ahead = (rel @ (forward / norm) > 0.0) & (np.hypot(rel[:, 0], rel[:, 1]) <= radius + resolution)
+    # the stamp reaches radius + half a cell past a point's cell, whose centre may be √½ of
+    # a cell from the point: clear all of that, or specks are left at the rim
+    reach = radius + (0.5 + np.sqrt(0.5)) * resolution + 1e-9
+    ahead = (rel @ (forward / norm) > 0.0) & (np.hypot(rel[:, 0], rel[:, 1]) <= reach)
     mask[rows[ahead], cols[ahead]] = False
 
 
@@ -142,7 +149,8 @@ def plan_grid(image: np.ndarray, origin, resolution: float, radius: float,
               plan_resolution: float | None = None, occupied: float = 0.75,
               unknown: str = "free", window: tuple[slice, slice] | None = None,
               hole_area: float = 0.0, body: np.ndarray | None = None,
-              body_radius: float = 0.0, head: np.ndarray | None = None) -> PlanGrid:
+              body_radius: float = 0.0, head: np.ndarray | None = None,
+              low: np.ndarray | None = None) -> PlanGrid:
     """The planning grid of a map image (see the module docstring).
 
     Parameters
@@ -164,6 +172,8 @@ def plan_grid(image: np.ndarray, origin, resolution: float, radius: float,
         not drawn ahead of the head, in the half-disc of radius ``body_radius`` in front of
         its rear end. The head may always drive ahead; without this, link 2's band covered
         the 0.25 m in front of the head and a goal that near had no path
+    low : (L, 2) points (m) of the low layer: the plan cells within ``radius`` of one are
+        marked in :attr:`PlanGrid.low` (a cost, not an obstacle)
     """
     image = np.asarray(image)
     origin = np.asarray(origin, float)
@@ -184,25 +194,63 @@ def plan_grid(image: np.ndarray, origin, resolution: float, radius: float,
     obstacle = cls == OCCUPIED
     if unknown == "occupied":
         obstacle = obstacle | (cls == UNKNOWN)
-    if obstacle.any():
-        # distance from each cell centre to the nearest obstacle cell centre, less half a
-        # cell: the obstacle may fill its cell up to its edge
-        clearance = ndimage.distance_transform_edt(~obstacle) * resolution - resolution / 2
-        clearance[obstacle] = 0.0
-    else:
-        clearance = np.full(image.shape, np.inf)
     f = max(1, int(round((plan_resolution or resolution) / resolution)))
+    clearance = _clearance(obstacle, resolution, f)
     if f > 1:
         h, w = image.shape
         H, W = -(-h // f), -(-w // f)
         cls_p = np.full((H * f, W * f), OCCUPIED, np.uint8)  # outside the map: blocked
         cls_p[:h, :w] = cls
-        clr_p = np.zeros((H * f, W * f))
-        clr_p[:h, :w] = clearance
         cls = cls_p.reshape(H, f, W, f).max(axis=(1, 3))  # OCCUPIED > UNKNOWN > FREE
-        clearance = clr_p.reshape(H, f, W, f).min(axis=(1, 3))
     traversable = clearance >= radius
     if unknown != "free":
         traversable &= cls == FREE
+    near_low = None
+    if low is not None and len(low):  # measured like the map's obstacles: at cell centres
+        near_low = _clearance(stamp(image.shape, origin, resolution, low, 0.0), resolution,
+                              f) < radius
     return PlanGrid(origin=origin, resolution=resolution * f, cls=cls, clearance=clearance,
-                    traversable=traversable, radius=float(radius))
+                    traversable=traversable, radius=float(radius), low=near_low)
+
+
+def _clearance(obstacle: np.ndarray, resolution: float, f: int) -> np.ndarray:
+    """Clearance (m) at the centre of every plan cell of f × f map cells: the distance to the
+    nearest obstacle cell's centre less half a map cell (the obstacle may fill its cell to
+    the edge). ``obstacle`` (h, w) bool at the map's ``resolution``; the result has
+    (⌈h/f⌉, ⌈w/f⌉) cells, 0 for a plan cell that reaches past the map's edge, inf with no
+    obstacle at all.
+
+    The nearest obstacle cell of each map cell comes from one Euclidean distance transform
+    (``scipy.ndimage.distance_transform_edt`` with its indices); a plan cell's centre takes
+    the nearest of its f² map cells' nearest obstacles, measured from the centre itself. So
+    the clearance is the plan cell centre's own, within about a map cell of the exact
+    distance to the nearest obstacle cell. Taking the smallest of the f² map cells'
+    clearances instead (a coarse cell "never comes closer") made every plan cell up to
+    (f − 1)/2 map cells more cautious than its centre: with 0.05 m plan cells on a 0.025 m
+    map, a passage the head passes with 0.03 m beside it had no plan (docs/autonomy.md §8.2).
+    """
+    h, w = obstacle.shape
+    H, W = -(-h // f), -(-w // f)
+    if not obstacle.any():
+        out = np.full((H, W), np.inf)
+        if f > 1 and (h % f or w % f):
+            out[-1 if h % f else H:, :] = 0.0
+            out[:, -1 if w % f else W:] = 0.0
+        return out
+    if f == 1:
+        clearance = ndimage.distance_transform_edt(~obstacle) * resolution - resolution / 2
+        clearance[obstacle] = 0.0
+        return clearance
+    _, near = ndimage.distance_transform_edt(~obstacle, return_indices=True)  # (2, h, w)
+    pad = np.full((2, H * f, W * f), -10 ** 6, np.int64)  # outside the map: far away, masked
+    pad[:, :h, :w] = near
+    near = pad.reshape(2, H, f, W, f)
+    dr = near[0] - (np.arange(H) * f + (f - 1) / 2)[:, None, None, None]
+    dc = near[1] - (np.arange(W) * f + (f - 1) / 2)[None, None, :, None]
+    d = np.sqrt(dr ** 2 + dc ** 2).min(axis=(1, 3)) * resolution - resolution / 2
+    clearance = np.maximum(d, 0.0)
+    outside = np.zeros((H * f, W * f), bool)
+    outside[h:, :] = True
+    outside[:, w:] = True
+    clearance[outside.reshape(H, f, W, f).any(axis=(1, 3))] = 0.0
+    return clearance

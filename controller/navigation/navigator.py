@@ -25,6 +25,7 @@ import numpy as np
 
 from .grid import UNKNOWN_VALUE, crop_window, plan_grid
 from .local_check import BLOCKED, CheckResult, local_check
+from .low_layer import LowObstacles, Reading, stamp_image
 from .params import NavParams
 from .planner import Plan, plan_to_frontier, plan_to_goal
 from .pure_pursuit import PurePursuit
@@ -70,27 +71,53 @@ def _inline(fn: Callable, *args: Any) -> _Done:
 def plan_job(kind: str, m: MapInput, start: np.ndarray, goal: np.ndarray | None,
              tolerance: float, radius: float, p: NavParams,
              exclude: np.ndarray | None = None, body: np.ndarray | None = None,
-             body_radius: float = 0.0, snap: float = 0.3) -> Plan:
+             body_radius: float = 0.0, snap: float = 0.3, low: np.ndarray | None = None,
+             low_hard: np.ndarray | None = None) -> Plan:
     """Build the planning grid of map ``m`` and plan from ``start`` (2,) to ``goal`` (kind
     "goal") or to the nearest reachable frontier (kind "explore"); ``body`` (K, 2) points
     along the trailing links, an obstacle of ``body_radius`` (m) for the plan; the path may
     start up to ``snap`` (m) from ``start`` when the head itself is too near an obstacle (its
-    own body). A plain function of its arguments, so that it can run in a worker process."""
-    f = max(1, int(round(p.plan_resolution / m.resolution)))
+    own body); ``low`` (L, 2) obstacle points the map does not hold (:mod:`.low_layer`),
+    costly cells for the plan (``low_cost``), and of those ``low_hard`` (H, 2), seen from so
+    near that they are obstacles. A plain function of its arguments, so that it can run in
+    a worker process."""
+    if low_hard is not None and len(low_hard):
+        m = MapInput(stamp_image(m.image, m.origin, m.resolution, low_hard), m.origin,
+                     m.resolution, m.version)
+    plan = _plan_once(kind, m, start, goal, tolerance, radius, p, exclude, body, body_radius,
+                      snap, p.plan_resolution, low)
+    if kind == "goal" and not plan.ok and p.plan_resolution > 1.5 * m.resolution:
+        # The coarse cells only speed the search up: a passage whose free band for the head's
+        # centre is narrower than about one coarse cell has no coarse path. The map's own
+        # cells decide (docs/autonomy.md §1.2).
+        fine = _plan_once(kind, m, start, goal, tolerance, radius, p, exclude, body,
+                          body_radius, snap, m.resolution, low)
+        fine.duration += plan.duration
+        return fine if fine.ok else plan
+    return plan
+
+
+def _plan_once(kind: str, m: MapInput, start: np.ndarray, goal: np.ndarray | None,
+               tolerance: float, radius: float, p: NavParams, exclude: np.ndarray | None,
+               body: np.ndarray | None, body_radius: float, snap: float,
+               plan_resolution: float, low: np.ndarray | None) -> Plan:
+    f = max(1, int(round(plan_resolution / m.resolution)))
     known = m.image != UNKNOWN_VALUE
     points = [start] + ([goal] if goal is not None else [])
     # exploration needs only the known cells and the unknown ones just beside them
     window = crop_window(m.image.shape, m.origin, m.resolution, known, points,
-                         2 * p.plan_resolution if kind == "explore" else p.pad, f)
+                         2 * plan_resolution if kind == "explore" else p.pad, f)
     unknown = "untraversable" if kind == "explore" else p.unknown
-    grid = plan_grid(m.image, m.origin, m.resolution, radius, p.plan_resolution, p.occupied,
+    grid = plan_grid(m.image, m.origin, m.resolution, radius, plan_resolution, p.occupied,
                      unknown, window, hole_area=p.unknown_min_area, body=body,
-                     body_radius=body_radius, head=start)
+                     body_radius=body_radius, head=start, low=low)
     if kind == "explore":
         return plan_to_frontier(grid, start, p.frontier_min_size, p.clearance_soft,
-                                p.clearance_weight, exclude=exclude, snap=snap)
+                                p.clearance_weight, exclude=exclude, snap=snap,
+                                low_cost=p.low_cost)
     return plan_to_goal(grid, start, goal, tolerance, p.clearance_soft, p.clearance_weight,
-                        p.unknown_cost if p.unknown == "free" else 0.0, snap=snap)
+                        p.unknown_cost if p.unknown == "free" else 0.0, snap=snap,
+                        low_cost=p.low_cost)
 
 
 def body_points(q: np.ndarray, l: float, step: float = 0.0125) -> np.ndarray:
@@ -193,8 +220,11 @@ class Navigator:
         self._target: np.ndarray | None = None
         self._visited: list[np.ndarray] = []
         self._blocked_since: float | None = None
+        self._stalled_since: float | None = None
         self._paused_from = DRIVING
         self._body: np.ndarray | None = None
+        self.low = LowObstacles()
+        """The link sensors' obstacles the map does not hold (below the laser plane)."""
 
     @property
     def radius(self) -> float:
@@ -261,16 +291,22 @@ class Navigator:
                                 replans=0, mapped_area=self.report.mapped_area)
         self._pilot, self._future, self._target = None, None, goal
         self._plan_map_version, self._blocked_since = None, None
+        self._stalled_since = None
 
     # -- the step --------------------------------------------------------------------------
     def update(self, t: float, w: np.ndarray, points: np.ndarray, map_input: MapInput | None,
                engaged: bool = True, w_follow: np.ndarray | None = None,
-               tree=None, body: np.ndarray | None = None) -> tuple[float, float]:
+               tree=None, body: np.ndarray | None = None,
+               sensed: np.ndarray | None = None,
+               reading: Reading | None = None) -> tuple[float, float]:
         """One step at time ``t`` (s): head pose estimate ``w`` (3,), obstacle points (P, 2)
         (map frame), the map when it changed (else None or the same), whether the operator
         lets it drive, the pose the follower steers from (default ``w``), and points along
-        the trailing links (:func:`body_points`), which the plans treat as an obstacle.
-        Returns (v_t m/s, v_r rad/s)."""
+        the trailing links (:func:`body_points`), which the plans treat as an obstacle, and
+        the link sensors' points (K, 2), whose points the map does not explain join
+        :attr:`low` (a replan when one comes near the path), and their latest ``reading``,
+        whose cones clear the points of :attr:`low` they see through. Returns (v_t m/s,
+        v_r rad/s)."""
         rep, p = self.report, self.params
         w = np.asarray(w, float)
         self._body = body
@@ -282,6 +318,13 @@ class Navigator:
                 self._on_map_change(w)
         if rep.task is None or rep.state == STOPPED:
             return 0.0, 0.0
+        if self._map is not None:
+            if sensed is not None and len(sensed):
+                self._on_sensed(w, sensed)
+            if reading is not None:
+                self._on_sensed(w, *reading.points())
+        if reading is not None:
+            self.low.clear_seen_free(reading)
         self._collect()
         if rep.state == STOPPED:
             return 0.0, 0.0
@@ -334,6 +377,15 @@ class Navigator:
                           "for the head")
             return 0.0, 0.0
         self._blocked_since = None
+        if res.v_t <= 0.0 < desired[0]:  # it may only turn on the spot: no forward move left
+            # plan again when that starts and every blocked_timeout while it lasts; it does
+            # not stop the task: a moving box that stands in the way passes
+            if self._stalled_since is None or t - self._stalled_since >= p.blocked_timeout:
+                self._stalled_since = t
+                if rep.task != "path" and self._future is None:
+                    self._request(w, replan=True)
+        else:
+            self._stalled_since = None
         rep.state, rep.reason, rep.message = DRIVING, None, ""
         return res.v_t, res.v_r
 
@@ -347,7 +399,8 @@ class Navigator:
         self._future = self.submit(plan_job, kind, self._map, w[:2].copy(),
                                    None if kind == "explore" else rep.goal, self._tolerance,
                                    self.radius, self.params, exclude, self._body,
-                                   self.body_radius, self.snap)
+                                   self.body_radius, self.snap, self.low.points.copy(),
+                                   self.low.hard(self.params.margin))
         self._plan_map_version = self._map.version
         if replan:
             rep.replans += 1
@@ -379,15 +432,29 @@ class Navigator:
         if rep.state == PLANNING:
             rep.state = DRIVING
 
+    def _on_sensed(self, w: np.ndarray, sensed: np.ndarray,
+                   spread: np.ndarray | None = None) -> None:
+        """New link-sensor points the map does not explain: replan if one lies nearer than r
+        to the rest of the path (docs/autonomy.md §1.8)."""
+        m = self._map
+        new = self.low.add(sensed, m.image, m.origin, m.resolution, spread)
+        if not len(new) or self._pilot is None or self._future is not None \
+                or self.report.task not in ("goal", "explore"):
+            return
+        rest = self._pilot.remaining()
+        if len(rest) and distance_to_path(new, rest).min() < self.radius:
+            self._request(w, replan=True)
+
     def _on_map_change(self, w: np.ndarray) -> None:
         """The map changed: replan if it now blocks the rest of the path, or if exploration's
         target is no longer at the border of the unknown."""
         rep = self.report
         if rep.task not in ("goal", "explore") or rep.state == STOPPED or self._future is not None:
             return
+        m = self._map
+        self.low.forget_explained(m.image, m.origin, m.resolution)
         if self._pilot is None:
             return
-        m = self._map
         if path_blocked(m, self._pilot.remaining(), self.radius, self.params.occupied):
             self._request(w, replan=True)
             return

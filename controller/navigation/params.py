@@ -23,9 +23,13 @@ class NavParams:
     """The autonomy's parameters (SI units; the map frame)."""
 
     # -- the planning grid (controller/navigation/grid.py) ---------------------------------
-    margin: float = _param(0.05, "m", 0.0, 0.5, label="inflation margin")
+    margin: float = _param(0.02, "m", 0.0, 0.5, label="inflation margin")
     """Added to the head's half-width (body_width / 2) to inflate the occupied cells: the
-    planned path keeps at least half-width + margin from every occupied cell."""
+    planned path keeps at least half-width + margin from every occupied cell. It is the hard
+    limit, what the head needs (its half-width) plus the slack for what the map and the pose
+    get wrong; by default the local check's own ``check_margin`` (0.02 m), so the plan never
+    asks the head to go where the check would refuse it. Wide berths are the soft cost's job
+    (``clearance_soft``, ``clearance_weight``), not this one's (docs/autonomy.md §1.2)."""
     unknown: str = _param("free", "", choices=("free", "occupied"), label="unknown cells")
     """How a goal plan treats cells the map has never seen: 'free' (drive into unmapped space
     and replan as it is seen) or 'occupied' (only through mapped free cells). Exploration
@@ -33,6 +37,14 @@ class NavParams:
     unknown_cost: float = _param(0.5, "", 0.0, 10.0, label="unknown cost")
     """Extra cost per metre through an unknown cell, relative to a free one (with unknown =
     'free'): the plan prefers what the map has seen."""
+    low_cost: float = _param(10.0, "", 0.0, 1000.0, label="low-layer cost")
+    """Extra cost per metre, relative to a free cell, where the head's centre would come
+    within r of a point of the low layer (link-sensor obstacles the map does not hold,
+    docs/autonomy.md §1.8): the plan goes round them when the way round is not more than
+    about this many times longer than the stretch it avoids, and through them where there is
+    no other way. A cost, not an obstacle: a cone sensor's point lies up to range × sin of its
+    half-angle beside what it saw, so the layer also holds points in free space; the local
+    check guards the head on the points it sees now."""
     occupied: float = _param(0.75, "", 0.5, 0.99, label="occupied above")
     """Occupancy probability above which a cell is an obstacle (the perception's threshold)."""
     clearance_soft: float = _param(0.3, "m", 0.0, 2.0, label="comfort clearance")

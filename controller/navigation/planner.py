@@ -33,7 +33,7 @@ from scipy import ndimage
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from .grid import FREE, UNKNOWN, PlanGrid
+from .grid import FREE, OCCUPIED, UNKNOWN, PlanGrid
 
 _DIRS = np.array([(0, 1), (1, 0), (0, -1), (-1, 0), (1, 1), (1, -1), (-1, 1), (-1, -1)])
 _STEP = np.array([1.0, 1.0, 1.0, 1.0, np.sqrt(2), np.sqrt(2), np.sqrt(2), np.sqrt(2)])
@@ -74,12 +74,15 @@ def _shifted(h: int, w: int, dr: int, dc: int) -> tuple[tuple[slice, slice], tup
 
 
 def cell_costs(grid: PlanGrid, clearance_soft: float, clearance_weight: float,
-               unknown_cost: float = 0.0) -> np.ndarray:
-    """Cost multiplier per cell (H, W): ≥ 1 where traversable, inf elsewhere."""
+               unknown_cost: float = 0.0, low_cost: float = 0.0) -> np.ndarray:
+    """Cost multiplier per cell (H, W): ≥ 1 where traversable, inf elsewhere; ``low_cost``
+    more within r of the low layer (:attr:`PlanGrid.low`)."""
     span = max(clearance_soft - grid.radius, 1e-9)
     k = 1.0 + clearance_weight * np.clip((clearance_soft - grid.clearance) / span, 0.0, 1.0)
     if unknown_cost:
         k = k + unknown_cost * (grid.cls == UNKNOWN)
+    if low_cost and grid.low is not None:
+        k = k + low_cost * grid.low
     return np.where(grid.traversable, k, np.inf)
 
 
@@ -105,8 +108,11 @@ def graph(grid: PlanGrid, costs: np.ndarray) -> csr_matrix:
     return csr_matrix((weight.reshape(-1, 8)[flat], cols, indptr), shape=(h * w, h * w))
 
 
-def _nearest_traversable(grid: PlanGrid, xy: np.ndarray, within: float) -> np.ndarray | None:
-    """The traversable cell (row, col) nearest to point ``xy`` within ``within`` m, or None."""
+def _nearest_traversable(grid: PlanGrid, xy: np.ndarray, within: float,
+                         sight: bool = False) -> np.ndarray | None:
+    """The traversable cell (row, col) nearest to point ``xy`` within ``within`` m, or None;
+    with ``sight``, only one the straight line from ``xy`` reaches without crossing an
+    occupied cell (the head's start: it may not jump through the wall it stands at)."""
     rc = grid.cell_of(xy)
     n = int(np.ceil(within / grid.resolution)) + 1
     r0, c0 = max(rc[0] - n, 0), max(rc[1] - n, 0)
@@ -118,8 +124,19 @@ def _nearest_traversable(grid: PlanGrid, xy: np.ndarray, within: float) -> np.nd
         return None
     cells = np.stack([rows + r0, cols + c0], axis=1)
     d = np.linalg.norm(grid.center_of(cells) - xy, axis=1)
-    k = int(np.argmin(d))
-    return cells[k] if d[k] <= within else None
+    if not sight:
+        k = int(np.argmin(d))
+        return cells[k] if d[k] <= within else None
+    for k in np.argsort(d):  # nearest first, but not through an obstacle cell
+        if d[k] > within:
+            return None
+        n = max(2, int(np.ceil(d[k] / (0.5 * grid.resolution))) + 1)
+        seg = xy + np.linspace(0.0, 1.0, n)[:, None] * (grid.center_of(cells[k]) - xy)
+        rc = grid.cell_of(seg)
+        rc = rc[grid.inside(rc)]
+        if not np.any(grid.cls[rc[:, 0], rc[:, 1]] == OCCUPIED):
+            return cells[k]
+    return None
 
 
 def _chain(pred: np.ndarray, start: int, source: int) -> np.ndarray:
@@ -157,7 +174,11 @@ def smooth(grid: PlanGrid, cells: np.ndarray, clearance_soft: float, window: int
     pts = grid.center_of(np.stack(np.divmod(cells, grid.shape[1]), axis=1))
     if ends is not None:
         pts[0], pts[-1] = ends
-    trav = grid.traversable.ravel()
+    trav = grid.traversable.copy()
+    if grid.low is not None:  # a shortcut may not cross the low layer where the path did not
+        trav &= ~grid.low
+        trav.ravel()[cells] = grid.traversable.ravel()[cells]
+    trav = trav.ravel()
     clr = np.minimum(grid.clearance.ravel(), clearance_soft)
     path_clr = clr[cells]
     keep = [0]
@@ -197,7 +218,7 @@ def _length(path: np.ndarray) -> float:
 
 def plan_to_goal(grid: PlanGrid, start_xy, goal_xy, tolerance: float, clearance_soft: float,
                  clearance_weight: float, unknown_cost: float = 0.0,
-                 snap: float = 0.3) -> Plan:
+                 snap: float = 0.3, low_cost: float = 0.0) -> Plan:
     """A path from the head at ``start_xy`` to ``goal_xy`` (map, m).
 
     The goal may move to the nearest traversable cell within ``tolerance`` (m) of it, the
@@ -214,12 +235,12 @@ def plan_to_goal(grid: PlanGrid, start_xy, goal_xy, tolerance: float, clearance_
     if goal_rc is None:
         return fail("the goal is inside an obstacle or closer to one than the inflation "
                     f"radius {grid.radius:.3f} m (nothing free within {tolerance:.2f} m)")
-    start_rc = _nearest_traversable(grid, start_xy, snap)
+    start_rc = _nearest_traversable(grid, start_xy, snap, sight=True)
     if start_rc is None:
         return fail(f"the head is boxed in: no free cell within {snap:.2f} m")
     w = grid.shape[1]
     source, start = int(goal_rc[0] * w + goal_rc[1]), int(start_rc[0] * w + start_rc[1])
-    G = graph(grid, cell_costs(grid, clearance_soft, clearance_weight, unknown_cost))
+    G = graph(grid, cell_costs(grid, clearance_soft, clearance_weight, unknown_cost, low_cost))
     dist, pred = dijkstra(G, directed=True, indices=source, return_predecessors=True)
     if not np.isfinite(dist[start]):
         return fail("no path: the goal cannot be reached through the free cells of the map")
@@ -241,7 +262,8 @@ def frontier_cells(grid: PlanGrid) -> np.ndarray:
 
 def plan_to_frontier(grid: PlanGrid, start_xy, min_size: float, clearance_soft: float,
                      clearance_weight: float, exclude: np.ndarray | None = None,
-                     exclude_radius: float = 0.3, snap: float = 0.3) -> Plan:
+                     exclude_radius: float = 0.3, snap: float = 0.3,
+                     low_cost: float = 0.0) -> Plan:
     """A path from the head to the nearest reachable frontier (frontier-based exploration,
     Yamauchi 1997): clusters of frontier cells (8-connected) at least ``min_size`` (m) long,
     reachable through mapped free cells; the target is the cluster's cell the head reaches
@@ -256,14 +278,14 @@ def plan_to_frontier(grid: PlanGrid, start_xy, min_size: float, clearance_soft: 
     big = np.flatnonzero(sizes * grid.resolution >= max(min_size, 1e-9))
     big = big[big > 0]
     plan = Plan("no_path", "", frontiers=len(big))
-    start_rc = _nearest_traversable(grid, start_xy, snap)
+    start_rc = _nearest_traversable(grid, start_xy, snap, sight=True)
     if start_rc is None:
         plan.message = f"the head is boxed in: no free cell within {snap:.2f} m"
         plan.duration = time.perf_counter() - t0
         return plan
     w = grid.shape[1]
     source = int(start_rc[0] * w + start_rc[1])
-    G = graph(grid, cell_costs(grid, clearance_soft, clearance_weight))
+    G = graph(grid, cell_costs(grid, clearance_soft, clearance_weight, low_cost=low_cost))
     dist, pred = dijkstra(G, directed=True, indices=source, return_predecessors=True)
     dist = dist.reshape(grid.shape)
     best, best_d, reachable = None, np.inf, 0

@@ -357,7 +357,7 @@ def test_plan_job_reports_no_path_for_a_walled_off_goal():
 
 
 def test_nav_params_validate_and_refuse_unknown_keys():
-    assert NavParams().validate().margin == 0.05
+    assert NavParams().validate().margin == NavParams().check_margin == 0.02
     with pytest.raises(ConfigError, match="margin"):
         NavParams(margin=-0.1).validate()
     with pytest.raises(ConfigError, match="unknown"):
@@ -439,3 +439,209 @@ def test_the_shipped_config_spells_out_every_navigation_default():
     table = tomllib.loads(path.read_text())["navigation"]
     assert set(table) == {f.name for f in fields(NavParams)}
     assert load_navigation(path) == NavParams()
+
+
+@pytest.mark.parametrize("f", [2, 3])
+def test_a_coarse_cell_has_the_clearance_of_its_own_centre(f):
+    """A plan cell of f × f map cells has the clearance of its centre (the distance to the
+    nearest obstacle cell's centre less half a map cell), not the smallest of its map cells'
+    (which made 0.05 m cells up to half a map cell more cautious and closed passages the head
+    passes, docs/autonomy.md §8.2)."""
+    from controller.navigation.grid import _clearance
+
+    rng = np.random.default_rng(f)
+    res = 0.025
+    for _ in range(5):
+        obstacle = rng.uniform(size=(23, 31)) < 0.03
+        got = _clearance(obstacle, res, f)
+        H, W = got.shape
+        occ = np.argwhere(obstacle)
+        for R in range(H):
+            for C in range(W):
+                if (R + 1) * f > obstacle.shape[0] or (C + 1) * f > obstacle.shape[1]:
+                    assert got[R, C] == 0.0  # reaches past the map's edge
+                    continue
+                centre_rc = np.array([R * f + (f - 1) / 2, C * f + (f - 1) / 2])
+                exact = max(np.min(np.linalg.norm(occ - centre_rc, axis=1)) * res - res / 2, 0.0)
+                # the nearest obstacle of one of its own map cells: at most a map cell off
+                assert exact - 1e-9 <= got[R, C] <= exact + res, (R, C, got[R, C], exact)
+        fine = _clearance(obstacle, res, 1)
+        h, w = obstacle.shape[0] // f, obstacle.shape[1] // f
+        coarse_min = fine[:h * f, :w * f].reshape(h, f, w, f).min(axis=(1, 3))
+        assert np.all(got[:h, :w] >= coarse_min - 1e-9)  # never more cautious
+
+
+def test_the_plan_passes_where_the_generator_guarantees_the_head_room():
+    """The generator guarantees the head's centre half-width + its ``margin`` (0.03 m) from
+    every obstacle along some path; the plan's hard inflation is half-width + ``margin``
+    (0.02 m). On the true geometry of the narrowest generated fields (pipes with 0.09 m of
+    head-centre clearance, a rubble field whose free band for the head's centre is narrower
+    than a 0.05 m plan cell) the plan must exist. With the old 0.05 m margin, or with the
+    search on the map's own cells when the coarse one finds nothing, these had none (the
+    coarse cells' clearance is the test above's)."""
+    from bench.nav_truth import plan_on_truth
+    from controller.world.field import field_from_dict
+    from controller.world.generate import generate, parameters
+
+    assert parameters("pipe")["margin"] >= NavParams().margin
+    for kind, seed in [("pipe", 102), ("pipe", 105), ("rubble", 105)]:
+        fld = field_from_dict(generate(kind, seed))
+        plan = plan_on_truth(fld)
+        assert plan.ok, (kind, seed, plan.message)
+        assert np.linalg.norm(plan.path[-1] - fld.goal_center) <= NavParams().goal_tolerance
+
+
+def low_box_points(x0=1.5, x1=1.8, y0=0.8, y1=1.2, step=0.01) -> np.ndarray:
+    """The outline of a box (m) as the link sensors would see it: points on its sides."""
+    xs, ys = np.arange(x0, x1 + 1e-9, step), np.arange(y0, y1 + 1e-9, step)
+    return np.concatenate([np.stack([xs, np.full_like(xs, y0)], 1),
+                           np.stack([xs, np.full_like(xs, y1)], 1),
+                           np.stack([np.full_like(ys, x0), ys], 1),
+                           np.stack([np.full_like(ys, x1), ys], 1)])
+
+
+def test_a_low_box_the_link_sensors_see_is_avoided_by_the_plan():
+    """A box below the laser plane is free space on the map: the plan alone drives through
+    it. Its link-sensor points join the navigator's low layer, the plan is made again, and
+    the new one keeps the inflation radius from the box. Points on a mapped wall stay the
+    map's (the layer takes only what the laser does not explain)."""
+    nav = Navigator(L, HW, NavParams(plan_resolution=RES))
+    nav.start_goal((5.5, 1.0))
+    w = np.array([0.5, 1.0, np.pi])
+    m = corridor_map()
+    nav.update(0.0, w, np.zeros((0, 2)), m)
+    box = low_box_points()
+    first = nav.report.plan.copy()
+    assert distance_to_box(densify(first), box) < 0.01  # straight through the box
+    wall = np.array([[3.0, 0.11], [3.2, 0.1], [4.0, 1.9]])  # on / beside the mapped walls
+    nav.update(0.05, w, box, m, sensed=np.concatenate([box, wall]))
+    assert len(nav.low) > 0 and nav.report.replans == 1
+    assert np.min(np.linalg.norm(nav.low.points[:, None] - wall[None], axis=2)) > 0.05
+    path = densify(nav.report.plan)
+    assert distance_to_box(path, box) >= nav.radius - RES / 2, distance_to_box(path, box)
+    assert np.linalg.norm(nav.report.plan[-1] - [5.5, 1.0]) < 0.05
+    nav.update(0.1, w, box, m, sensed=box)  # seen again: nothing new, no replan
+    assert nav.report.replans == 1
+
+
+def distance_to_box(path: np.ndarray, box: np.ndarray) -> float:
+    return float(np.min(np.linalg.norm(path[:, None] - box[None], axis=2)))
+
+
+def test_a_cone_that_reads_past_a_low_point_clears_it():
+    """A cone sensor's point lies on its axis, up to range × sin(half-angle) beside the
+    obstacle: the smeared point is cleared by a later reading whose cone holds it nearer than
+    that reading's range; a point behind the range, or outside the cone, stays."""
+    from controller.navigation.low_layer import LowObstacles, Reading
+
+    img = np.full((40, 40), FREE_V, np.uint8)
+    low = LowObstacles()
+    pts = np.array([[1.0, 1.0], [1.0, 1.3], [1.5, 1.0]])
+    assert len(low.add(pts, img, np.zeros(2), RES)) == 3
+    half = np.radians(12.5)
+    reading = Reading(origins=np.array([[0.5, 1.0], [0.5, 1.0]]),
+                      directions=np.array([[1.0, 0.0], [0.0, 1.0]]),
+                      ranges=np.array([0.8, np.nan]), half_angle=half, slack=np.full(2, 0.03))
+    assert low.clear_seen_free(reading) == 1  # (1.0, 1.0): inside, 0.5 m < 0.8 − 0.03 m
+    left = {tuple(p) for p in low.points}
+    assert left == {(1.0, 1.3), (1.5, 1.0)}  # outside the cone (31°); beyond the range
+    assert len(low.add(pts, img, np.zeros(2), RES)) == 1  # seen again: it comes back
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.3, 0.8, 2.0])
+def test_a_straight_body_leaves_nothing_ahead_of_the_head(yaw):
+    """With links 2..n straight behind the head, every cell of their band lies behind the
+    head's rear end or within the cleared half-disc: nothing of it is left in front. The
+    half-disc was cleared to 0.25 m + one cell while the stamp reaches half a cell past a
+    point's cell; the specks left at its rim, inflated by r, closed pipe-103's 0.3 m pipe in
+    front of the head (no path)."""
+    from controller.navigation.grid import OCCUPIED, plan_grid
+    from controller.navigation.navigator import body_points
+
+    res = 0.025
+    img = np.full((80, 80), FREE_V, np.uint8)
+    q = np.concatenate([[1.0, 1.0, yaw + np.pi], np.zeros(8)])
+    body = body_points(q, 0.05)
+    nav = Navigator(0.05, 0.05, NavParams())
+    g = plan_grid(img, np.zeros(2), res, nav.radius, res, body=body,
+                  body_radius=nav.body_radius, head=q[:2])
+    rows, cols = np.nonzero(g.cls == OCCUPIED)
+    rel = g.center_of(np.stack([rows, cols], 1)) - body[0]
+    forward = np.array([np.cos(yaw), np.sin(yaw)])
+    assert len(rows) and np.all(rel @ forward <= 1e-9), np.max(rel @ forward)
+
+
+def test_a_head_that_may_only_turn_on_the_spot_plans_again():
+    """A point right in front of the head (a glass wall the map shows as unknown): every
+    forward arc is refused and the check only lets the head turn on the spot, which it did
+    for the whole 200 s of corridor-105 ("steered", never "blocked", so never a new plan).
+    Now that asks for a new plan at once and again every ``blocked_timeout`` while it lasts;
+    it does not end the task (moving-102 waited for a box that stood in the way, then went
+    on)."""
+    nav = Navigator(L, HW, NavParams(plan_resolution=RES))
+    nav.start_goal((5.5, 1.0))
+    w = np.array([0.5, 1.0, np.pi])
+    m = corridor_map()
+    pts = np.array([[0.58, 1.0 + dy] for dy in np.linspace(-0.06, 0.06, 13)])
+    v_t, v_r = nav.update(0.0, w, pts, m)
+    assert v_t == 0.0 and v_r != 0.0 and nav.report.check.verdict == STEERED
+    assert nav.report.replans == 1
+    t = 0.0
+    while t < 11.0:
+        t += 0.05
+        nav.update(t, w, pts, m)
+    assert nav.report.state == "driving" and nav.report.replans == 3, nav.report
+    nav.update(t + 0.05, w, np.zeros((0, 2)), m)  # the way is free again: it drives
+    assert nav.report.check.verdict == CLEAR and nav.report.check.v_t > 0
+
+
+def test_points_read_from_near_are_obstacles_far_ones_a_cost():
+    """A cone's point lies up to range × sin(half-angle) beside what it saw: read from
+    within margin / sin(12.5°) = 0.09 m it is an obstacle for the plan, from farther a cost.
+    A wall of such points across the corridor: no path when they were read from near, a
+    path through it (the only way) when from far."""
+    from controller.navigation.low_layer import LowObstacles
+
+    m = corridor_map()
+    wall = np.stack([np.full(40, 3.0), np.linspace(0.1, 1.9, 40)], axis=1)
+    p = NavParams(plan_resolution=RES)
+    nav = Navigator(L, HW, p)
+    for spread, ok in [(0.08 * np.sin(np.radians(12.5)), False), (0.4 * np.sin(np.radians(12.5)), True)]:
+        low = LowObstacles()
+        low.add(wall, m.image, m.origin, m.resolution, np.full(len(wall), spread))
+        assert len(low.hard(p.margin)) == (0 if ok else len(low))
+        plan = plan_job("goal", m, np.array([0.5, 1.0]), np.array([5.5, 1.0]), 0.1,
+                        nav.radius, p, low=low.points, low_hard=low.hard(p.margin))
+        assert plan.ok == ok, (spread, plan.message)
+
+
+def test_the_start_does_not_snap_through_the_wall_the_head_stands_at():
+    """A head nearer than r to obstacles starts its path at the nearest traversable cell,
+    but not one behind a wall: corridor-105's head, stopped 0.03 m from a glass wall with its
+    body behind it, planned from a cell on the far side of the wall and drove at it again."""
+    from controller.navigation.grid import OCCUPIED
+    from controller.navigation.planner import _nearest_traversable
+
+    text = """
+    ..............
+    ..............
+    ..............
+    ##############
+    ..............
+    ..###.........
+    ..............
+    ..............
+    """
+    img = image(text)
+    g = grid_of(img, radius=0.06)
+    head = centre(img, 4, 3)
+
+    def through_wall(rc) -> bool:
+        seg = head + np.linspace(0, 1, 50)[:, None] * (g.center_of(rc) - head)
+        cells = g.cell_of(seg)
+        return bool(np.any(g.cls[cells[:, 0], cells[:, 1]] == OCCUPIED))
+
+    blind = _nearest_traversable(g, head, 0.3)
+    seen = _nearest_traversable(g, head, 0.3, sight=True)
+    assert blind is not None and through_wall(blind)
+    assert seen is not None and not through_wall(seen)
