@@ -8,7 +8,7 @@ are not in the text this project has, so the path's lateral offset from the tip 
 This drives field B's path with the autopilot (true pose, the paper's parameters, the case's
 sensors) and reports, per link, the closest true approach of its shape (body and wheels) to
 wall A, when it happened, and the head's path length then; and link 6's centre distance to
-wall A (what d_i measures) with the controller's own min d_i at that moment. If link 6 reaches
+wall A's surface (what d_i measures) with the controller's own min d_i at that moment. If link 6 reaches
 the tip near t = 39 s the geometry along the path agrees with the paper's timing; its
 clearance then is what the physics gives here.
 
@@ -27,15 +27,6 @@ from console.session import build_sim_session
 from controller.kinematics import link_centers
 from controller.world.field import field_from_dict, load_field
 from hardware.sim.truth import link_clearance
-
-TIP = np.array([1.52, 0.4])  # wall A's tip (controller/world/fields/B.json)
-A_END = np.array([-1.0, 0.4])
-
-
-def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    ab = b - a
-    s = np.clip(((p - a) @ ab) / (ab @ ab), 0.0, 1.0)
-    return np.linalg.norm(p - (a + s[:, None] * ab), axis=1)
 
 
 def wall_a_only():
@@ -64,12 +55,9 @@ def run(case: int, seed: int, duration: float) -> dict:
         for i in range(n):
             if clear[i] < best[i][0]:
                 best[i] = (float(clear[i]), rec.t, path)
-        d6 = float(_segment_distance(link_centers(q, robot.l)[5][None], A_END, TIP)[0])
-        if d6 < link6[0]:
-            pts = rec.obstacles.points_map if rec.obstacles is not None else np.zeros((0, 2))
-            centers = link_centers(np.asarray(rec.q, dtype=float), robot.l)[1:]
-            est = (float(np.min(np.linalg.norm(centers[:, None] - pts[None], axis=2)))
-                   if len(pts) else math.inf)
+        d6 = float(snap_a.point_distances(link_centers(q, robot.l)[5]).min())
+        if d6 < link6[0]:  # the controller's own min d_i, links 2..n (eq. 9)
+            est = float(np.min(rec.terms.d[1:])) if rec.terms is not None else math.inf
             link6 = (d6, rec.t, est)
         done = bool(np.linalg.norm(q[:2] - s.field.goal_center) <= s.field.goal_radius)
 

@@ -99,6 +99,13 @@ def sensor_rays_map(q: np.ndarray, robot: RobotParams,
     return origins, np.stack([np.cos(a), np.sin(a)], axis=-1)
 
 
+def sigma_of_range(r: np.ndarray, sigma: float, sigma_rel: float) -> np.ndarray:
+    """A ranger's noise σ(r) = max(sigma, sigma_rel · r) (m) for ranges r (m); NaN and inf
+    (no return) give ``sigma``. The simulator draws its noise with it; the navigation's low
+    layer uses it to tell a point seen free from one inside the noise."""
+    return np.maximum(sigma, sigma_rel * np.nan_to_num(r, nan=0.0, posinf=0.0))
+
+
 def range_points_map(q: np.ndarray, ranges: np.ndarray, robot: RobotParams,
                      mounting: SensorMounting | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Obstacle points from link range readings.

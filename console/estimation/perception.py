@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from controller.robot import RobotParams
-from controller.sensors import range_points_map, sensor_rays_map
+from controller.sensors import range_points_map
 
 SOURCE_SENSOR, SOURCE_MAP, SOURCE_ORACLE = 1, 2, 3
 
@@ -60,8 +60,9 @@ class LinkSensorObstacles:
         self._last_t = -np.inf
         self._out = ObstacleSet.empty()
         self.reading: tuple | None = None
-        """The latest reading as (t, origins (S, 2), directions (S, 2), ranges (S,)) in the map
-        frame (m), or None before the first."""
+        """The latest reading as (t, q (n+2,) it was placed with, ranges (S,) (m)), or None
+        before the first: kept as read, its rays are computed only by whoever needs them
+        (the autonomy's low layer), not in every tick."""
         self.dropped = 0
         """Readings that were NaN/inf/out of range (no return), counted since the start."""
 
@@ -78,8 +79,7 @@ class LinkSensorObstacles:
         if not (np.isfinite(t) and t > self._last_t and np.all(np.isfinite(q))):
             return self._out
         pts, idx = range_points_map(q, meas.ranges, self.robot)
-        origins, dirs = sensor_rays_map(q, self.robot)
-        self.reading = (t, origins, dirs, np.asarray(meas.ranges, float))
+        self.reading = (t, np.array(q, dtype=float), np.asarray(meas.ranges, dtype=float))
         self.dropped += len(meas.ranges) - len(idx)
         self._buffer.append((t, pts))
         self._last_t = t

@@ -39,6 +39,7 @@ from controller.navigation.low_layer import Reading
 from controller.navigation.navigator import MapInput, Navigator, NavReport, body_points
 from controller.navigation.params import NavParams
 from controller.robot import RobotParams
+from controller.sensors import sensor_rays_map, sigma_of_range
 from controller.status import Status
 from hardware.backend import Clock
 
@@ -233,10 +234,11 @@ class AutonomySource:
         if got is None or got[0] == self._reading_t:
             return None
         self._reading_t = got[0]
-        t, origins, dirs, ranges = got
-        rs = self.loop.robot.range_sensor
-        with np.errstate(invalid="ignore"):
-            sigma = np.maximum(rs.sigma, rs.sigma_rel * ranges)
+        t, q, ranges = got
+        robot = self.loop.robot
+        rs = robot.range_sensor
+        origins, dirs = sensor_rays_map(q, robot)
+        sigma = sigma_of_range(ranges, rs.sigma, rs.sigma_rel)
         return Reading(origins, dirs, ranges, rs.cone_half_angle, 3.0 * sigma + 0.0125)
 
     def _map_input(self, force: bool = False) -> MapInput | None:

@@ -45,6 +45,8 @@ def run_local(todo: list[dict[str, Any]], workers: int) -> Iterator[Result]:
                 yield cfg, None, f"{type(exc).__name__}: {exc}"
         finished = True
     finally:
+        # concurrent.futures has no public handle on its worker processes: its own
+        # ``_processes`` (pid -> Process), read before shutdown() forgets them
         workers_alive = list((getattr(pool, "_processes", None) or {}).values())
         pool.shutdown(wait=False, cancel_futures=True)
         if not finished:

@@ -34,16 +34,11 @@ import numpy as np
 
 from controller.laser_filter import beam_directions, body_boxes, laser_geometry, rest_heights
 from controller.robot import RobotParams
-from controller.sensors import sensor_mounting, sensor_rays_map
+from controller.sensors import sensor_mounting, sensor_rays_map, sigma_of_range
 from controller.world.geometry import Snapshot
 
 from ..backend import Scan
 from .raycast import cast_boxes, cast_fan, cast_rays
-
-
-def sigma_of_range(r: np.ndarray, sigma: float, sigma_rel: float) -> np.ndarray:
-    """Range noise σ(r) = max(sigma, sigma_rel · r) (m) for ranges r (m)."""
-    return np.maximum(sigma, sigma_rel * np.nan_to_num(r, posinf=0.0))
 
 
 def returns(hits, snap: Snapshot, reach: float, dark_reach: float, surfaces: bool,

@@ -98,12 +98,11 @@ async def api_view(request: Request, c: WriterDep):
     host = request.headers.get("host", "")
     name, _, port = host.rpartition(":") if not host.endswith("]") else (host, "", "")
     other = view_host_for(name or host, c.settings)
+    fps = c.settings.view_fps if other is None else c.settings.view_fps_cross_site
+    query = f"?fps={fps:g}" if fps > 0 else ""  # embed.js caps viser's frame rate
     if other is None:
-        return {"url": path + f"?fps={c.settings.view_fps:g}", "cross_site": False,
-                "fps": c.settings.view_fps}
+        return {"url": path + query, "cross_site": False, "fps": fps or None}
     netloc = f"[{other}]" if ":" in other else other
-    fps = c.settings.view_fps_cross_site
-    query = f"?fps={fps:g}" if fps > 0 else ""
     return {"url": f"{request.url.scheme}://{netloc}{':' + port if port else ''}{path}{query}",
             "cross_site": True, "fps": fps or None}
 
