@@ -4,13 +4,15 @@ The console of ``snake-console demo`` (the loop in its own process, field A, cas
 3D view and the head camera in theirs) and headless Chromium (1400 × 860) holding W. Measured
 at the server: the gaps between the teleop heartbeats it receives (p50, p99, max, gaps over
 the 0.25 s stale limit) and the stale stops in the loop's status (sampled every 0.5 s). Measured
-in the page (``send_*``): the gaps between the heartbeats it hands to its WebSocket, so a gap
-the browser made is told apart from one the server's process made (here both share 2 cores;
-on a robot the browser runs on another machine).
+in the page (``send_*``): the gaps between the heartbeats its sender hands to the WebSocket
+(``snakeConsole.sendTimes``), so a gap the browser made is told apart from one the server's
+process made (here both share 2 cores; on a robot the browser runs on another machine).
 
 * ``page_view_cross_*``: the 3D view in a cross-site iframe (the page on 127.0.0.1, the view on
   localhost: Chromium renders it in another process) with its frame-rate cap
-  (``view_fps_cross_site``) — what the page does;
+  (``view_fps_cross_site``), the heartbeat sent by the page's Worker — what the page does;
+* ``page_view_cross_page_beat_*``: baseline, the same with the heartbeat sent from the page's
+  main thread (``?beat=page``, the page before the Worker);
 * ``page_view_uncapped_*``: the same, uncapped (viser renders every animation frame);
 * ``page_view_same_*``: baseline, the same-origin iframe of before (its WebGL on the page's
   main thread);
@@ -28,16 +30,6 @@ from dataclasses import replace
 
 from bench.loop_bench import CHROMIUM, CHROMIUM_ARGS
 
-SEND_SPY = """
-window.__sends = [];
-const send = WebSocket.prototype.send;
-WebSocket.prototype.send = function (d) {
-  if (typeof d === "string" && d.includes('"teleop"')) window.__sends.push(performance.now());
-  return send.call(this, d);
-};
-"""
-"""Logs when the page hands each heartbeat to its WebSocket (bench instrumentation only)."""
-
 
 def _q(xs: list[float], p: float) -> float | None:
     xs = sorted(xs)
@@ -51,9 +43,11 @@ def _gaps(ts: list[float], prefix: str) -> dict:
             f"{prefix}over_250ms": sum(x > 250 for x in g)}
 
 
-def drive(view: str, seconds: float, camera: bool = True, fps: float | None = None) -> dict:
+def drive(view: str, seconds: float, camera: bool = True, fps: float | None = None,
+          beat: str = "worker") -> dict:
     """Hold W for ``seconds`` with the 3D view ``view`` ("cross", "same" or "off"); ``fps`` is
-    the cross-site view's frame-rate cap (None: the settings' default, 0: uncapped)."""
+    the cross-site view's frame-rate cap (None: the settings' default, 0: uncapped); ``beat``:
+    who sends the heartbeat ("worker" or "page")."""
     from playwright.sync_api import sync_playwright
 
     from console.operator.teleop import TeleopGate
@@ -82,21 +76,21 @@ def drive(view: str, seconds: float, camera: bool = True, fps: float | None = No
         with sync_playwright() as pw:
             b = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
             page = b.new_page(viewport={"width": 1400, "height": 860})
-            page.add_init_script(SEND_SPY)
-            page.goto(server.url + "/")
+            page.goto(server.url + "/" + ("?beat=page" if beat == "page" else ""))
             page.wait_for_function("() => window.snakeConsole && snakeConsole.owner", timeout=60000)
             if view == "same":
                 page.evaluate("document.getElementById('viser').src = '/viser/'")
             page.wait_for_timeout(5000)
             first = page.evaluate("document.getElementById('st-status').textContent")
             page.keyboard.down("w")
-            page.evaluate("window.__sends = []")
+            page.evaluate("snakeConsole.sendTimes = []")
             t0 = time.monotonic()
             while time.monotonic() - t0 < seconds:
                 time.sleep(0.5)
                 samples += 1
                 stale += str(loop.snapshot().state.status) == "stale_command"
-            sends = page.evaluate("window.__sends")
+            sends = page.evaluate("snakeConsole.sendTimes.slice()")
+            mode = page.evaluate("snakeConsole.beatMode")
             page.keyboard.up("w")
             cam = page.evaluate("({frames: snakeConsole.camera.frames,"
                                 " lat: snakeConsole.camera.latencyMs.slice()})")
@@ -107,7 +101,7 @@ def drive(view: str, seconds: float, camera: bool = True, fps: float | None = No
     finally:
         server.stop()
     a = [x * 1e3 for x in arrivals if x >= t0]
-    return {"first_status": first, **_gaps(a, ""), **_gaps(sends, "send_"),
+    return {"beat": mode, "first_status": first, **_gaps(a, ""), **_gaps(sends, "send_"),
             "stale_samples": f"{stale}/{samples}", "page_late_ms": round(late or 0, 1),
             "in_control_at_end": in_control,  # False: the page lost control (silent > 2 s)
             "camera_fps": round(cam["frames"] / (seconds + 5), 1), "camera_latency_p50_ms": _q(cam["lat"], 0.5),
@@ -130,9 +124,12 @@ def render_ms() -> float:
 def bench_page(quick: bool = False) -> dict:
     seconds = 20.0 if quick else 60.0
     out: dict = {"camera_render_ms": render_ms()}
-    for name, view, fps in (("cross", "cross", None), ("uncapped", "cross", 0.0),
-                            ("same", "same", None), ("off", "off", None)):
-        r = drive(view, seconds, fps=fps)
+    for name, view, fps, beat in (("cross", "cross", None, "worker"),
+                                  ("cross_page_beat", "cross", None, "page"),
+                                  ("uncapped", "cross", 0.0, "worker"),
+                                  ("same", "same", None, "worker"),
+                                  ("off", "off", None, "worker")):
+        r = drive(view, seconds, fps=fps, beat=beat)
         for k, v in r.items():
             out[f"page_view_{name}_{k}"] = v
     off = drive("cross", seconds, camera=False)

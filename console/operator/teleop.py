@@ -10,8 +10,9 @@ Semantics, in the order :meth:`TeleopGate.command` applies them:
 2. no client in control gives zero: ``Status.STALE_COMMAND`` if the owner's socket closed,
    ``Status.IDLE`` if nobody ever took control (or the owner released it);
 3. a command older than ``timeout`` (:data:`~controller.status.COMMAND_TIMEOUT`, 0.25 s, by
-   default; measured on the server's monotonic clock at reception) gives zero and
-   ``Status.STALE_COMMAND``;
+   default; measured on the server's monotonic clock at reception), or one marked
+   ``stalled`` (the page's heartbeat Worker heard nothing from the page for that long), gives
+   zero and ``Status.STALE_COMMAND``;
 4. ``enable`` false, no command yet, or a gate that is not *armed* gives zero and
    ``Status.IDLE``. The gate disarms when control changes hands and when an E-stop is
    cleared; it re-arms on the first neutral message (``enable`` false or zero velocity, and
@@ -77,6 +78,9 @@ class TeleopMsg(_Msg):
     auto: StrictBool = False
     """Autonomy enable (a dead-man of its own): held, the head's autonomy drives while the
     stick is neutral."""
+    stalled: StrictBool = False
+    """Sent by the page's heartbeat Worker when the page's own input side said nothing for
+    the timeout (a hung or paused main thread): stale at once, not ``timeout`` later."""
 
 
 class TakeControlMsg(_Msg):
@@ -184,6 +188,7 @@ class _Command:
     v_r: float
     received: float
     auto: bool = False
+    stalled: bool = False
 
 
 class TeleopGate:
@@ -306,7 +311,7 @@ class TeleopGate:
         if abs(msg.v_r) > lim.v_r_max:
             raise MessageError(f"v_r {msg.v_r:g} out of range ±{lim.v_r_max:g} rad/s", msg.seq)
         self._last_seq[client] = msg.seq
-        self._cmd = _Command(msg.seq, msg.enable, msg.v_t, msg.v_r, now, msg.auto)
+        self._cmd = _Command(msg.seq, msg.enable, msg.v_t, msg.v_r, now, msg.auto, msg.stalled)
         if (not msg.enable or (msg.v_t == 0.0 and msg.v_r == 0.0)) and not msg.auto:
             self._armed = True
         reply = self._reply("ack", client)
@@ -361,7 +366,7 @@ class TeleopGate:
             cmd = self._cmd
             if cmd is None:
                 return 0.0, 0.0, Status.IDLE
-            if now - cmd.received > self.limits.timeout:
+            if cmd.stalled or now - cmd.received > self.limits.timeout:
                 return 0.0, 0.0, Status.STALE_COMMAND
             if not self._armed:
                 return 0.0, 0.0, Status.IDLE

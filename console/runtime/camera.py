@@ -22,6 +22,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from console.runtime.priority import best_effort
 from console.schema.ipc import CameraJpeg, CameraSpec, CameraState, CameraStatus, Stop
 
 log = logging.getLogger(__name__)
@@ -43,6 +44,7 @@ def make_camera(spec: CameraSpec):
 
 def _child(conn, spec: CameraSpec) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops us
+    best_effort()  # the loop and the heartbeats' web process get the CPU first
     import cv2
 
     from hardware.camera import CameraError

@@ -7,28 +7,14 @@ from __future__ import annotations
 
 import asyncio
 import gc
-import os
 import sys
 import threading
 
 from console.runtime.loop import ControlLoop
+from console.runtime.priority import realtime_priority
 
 SWITCH_INTERVAL = 5e-4
 """Interpreter thread switch interval (s) while the live loop runs."""
-
-
-RT_PRIORITY = 50
-"""SCHED_FIFO priority of the control-loop thread when the OS allows it (root or CAP_SYS_NICE)."""
-
-
-def _realtime_priority() -> str:
-    """Give the calling thread real-time (SCHED_FIFO) priority, as robot control loops run;
-    without the permission the loop runs at normal priority and says so."""
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(RT_PRIORITY))  # 0: this thread
-        return f"SCHED_FIFO {RT_PRIORITY}"
-    except (AttributeError, PermissionError, OSError) as exc:
-        return f"normal priority ({exc.__class__.__name__}: no real-time scheduling)"
 
 
 class LoopThread:
@@ -46,7 +32,7 @@ class LoopThread:
         # Other threads (web server, viser) hand the GIL over at this interval: the default
         # 5 ms would show up directly in the loop's period error.
         sys.setswitchinterval(SWITCH_INTERVAL)
-        self.realtime = _realtime_priority()
+        self.realtime = realtime_priority()
         gc.freeze()  # what exists now never moves: full collections scan only new objects
         try:
             asyncio.run(self.loop.run(duration=self.duration, until=self.until))

@@ -24,6 +24,7 @@ from collections.abc import Callable
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
+from console.runtime.priority import best_effort
 from console.runtime.process import LoopGone
 from console.runtime.signals import leave_stop_to_parent
 from console.schema.ipc import ClearTrails, SceneFrame, SceneReady, SceneStatus, Stop
@@ -145,6 +146,7 @@ class SceneUpdater:
 def _child_main(conn: Any, robot: RobotParams, host: str, port: int, trail_length: int) -> None:
     """The scene process: viser + SnakeScene, fed snapshots over ``conn``."""
     leave_stop_to_parent()  # Ctrl-C and SIGTERM are the parent's: it stops us in order
+    best_effort()  # the loop and the heartbeats' web process get the CPU first
     import viser
 
     from .scene import SnakeScene

@@ -5,6 +5,7 @@
 
 import {makeCamera} from "./camera.js";
 import {makeApi, reconnecting, wsBase} from "./net.js";
+import {makeControl} from "./control.js";
 import {clamp, makeInput} from "./input.js";
 import {$, banner, makeCharts, makeParamForm, renderConnection, renderLate, renderReplay, renderState}
   from "./view.js";
@@ -12,6 +13,7 @@ import {makeAutonomy} from "./autonomy.js";
 
 const HEARTBEAT_MS = 50;
 const token = new URLSearchParams(location.search).get("token");
+const beatMode = new URLSearchParams(location.search).get("beat");  // "page": no Worker
 if (token) {  // the server set the token cookie with this page: keep the token out of the address
   history.replaceState(null, "", location.pathname + location.hash);
 }
@@ -21,7 +23,7 @@ const S = {  // page state, exposed as window.snakeConsole for tests and debuggi
   clientId: null, owner: false, estop: false, seq: 0, limits: {v_t_max: 0.1, v_r_max: 0.5},
   controlOpen: false, stateOpen: false, lastAck: 0, lastState: null, lastStateAt: 0,
   lastError: null, cmd: {enable: false, v_t: 0, v_r: 0, source: "none"}, sent: 0, errors: 0,
-  lateMs: 0,
+  lateMs: 0, sendTimes: [], beatMode: null,
   config: {statuses: [], params: []},
 };
 window.snakeConsole = S;
@@ -29,9 +31,16 @@ let dirty = true;
 const changed = () => { dirty = true; };
 
 // ---------------------------------------------------------------- control socket ----------
-const ctl = reconnecting(wsBase + "/ws/control", {
+// The heartbeat goes out from a Worker (control.js, beat_worker.js), so a busy main thread
+// does not delay it; ?beat=page sends it from this page instead.
+const ctl = makeControl({
   open() { S.controlOpen = true; S.seq = 0; changed(); },
-  message(msg) {
+  sent(seq, t) {
+    S.seq = seq; S.sent++;
+    S.sendTimes.push(t);
+    if (S.sendTimes.length > 4000) S.sendTimes.splice(0, 2000);
+  },
+  message(msg, rttMs) {
     if (msg.type === "hello") {
       S.clientId = msg.client_id; S.owner = msg.owner; S.estop = msg.estop; S.limits = msg.limits;
     } else if (msg.type === "error") {
@@ -43,16 +52,15 @@ const ctl = reconnecting(wsBase + "/ws/control", {
       if ("owner" in msg) S.owner = msg.owner;
       if ("estop" in msg) S.estop = msg.estop;
       if (msg.type === "ack") {
-        const now = performance.now();
-        S.lastAck = now;
-        const sent = beats.sent.get(msg.seq);
-        if (sent !== undefined) { beats.sent.delete(msg.seq); noteLate(now, now - sent); }
+        S.lastAck = performance.now();
+        if (rttMs !== null) noteLate(S.lastAck, rttMs);
       }
     }
     changed();
   },
   close() { S.controlOpen = false; S.owner = false; changed(); },
-});
+}, beatMode);
+S.beatMode = ctl.mode;
 
 // ---------------------------------------------------------------- inputs and heartbeat ----
 function estop() {
@@ -62,14 +70,14 @@ function estop() {
 }
 let viewOrigin = null;  // the 3D view's origin, once its URL is known (keys come from there)
 const input = makeInput({canvas: $("joystick"), view: $("viser"), viewOrigin: () => viewOrigin,
-  onEscape: estop, onRelease: () => heartbeat(), isLive: () => S.owner && !S.estop});
+  onEscape: estop, onRelease: () => heartbeat(true), isLive: () => S.owner && !S.estop});
 
 // How late this browser is: the longest heartbeat gap beyond its 50 ms period, and the
 // longest ack round trip, over the last LATE_WINDOW_MS. The server stops the robot when a
 // heartbeat is 0.25 s late; the page says so before that, and says why when it happens.
 const LATE_WINDOW_MS = 3000;
 const LATE_SHOW_MS = 100;
-const beats = {last: 0, late: [], sent: new Map()};
+const beats = {last: 0, late: []};
 function noteLate(now, ms) {
   beats.late.push([now, ms]);
   while (beats.late.length && beats.late[0][0] < now - LATE_WINDOW_MS) beats.late.shift();
@@ -77,26 +85,22 @@ function noteLate(now, ms) {
 }
 const autonomy = makeAutonomy({api, $, onError: (e) => banner(e.message, 4000)});
 
-function heartbeat() {
+// Every 50 ms, and at once when the operator lets go: what is held now, to the sender. How
+// late this is matters as before: the sender stops the robot when it hears nothing for the
+// server's timeout.
+function heartbeat(now) {
   const L = S.limits || {v_t_max: 0.1, v_r_max: 0.5};
   const c = input.currentCommand(L);
   c.v_t = clamp(c.v_t, 0, L.v_t_max);
   c.v_r = clamp(c.v_r, -L.v_r_max, L.v_r_max);
   if (c.source !== S.cmd.source) changed();
   S.cmd = c;
-  if (!S.controlOpen || !S.owner) return;
-  S.seq += 1;
-  const now = performance.now();
-  if (beats.last) noteLate(now, now - beats.last - HEARTBEAT_MS);
-  beats.last = now;
-  const auto = autonomy.held();
-  if (ctl.send({type: "teleop", seq: S.seq, enable: c.enable, v_t: c.v_t, v_r: c.v_r, auto})) {
-    S.sent++;
-    beats.sent.set(S.seq, now);
-    if (beats.sent.size > 100) beats.sent.delete(beats.sent.keys().next().value);
-  }
+  const t = performance.now();
+  if (beats.last && S.controlOpen && S.owner) noteLate(t, t - beats.last - HEARTBEAT_MS);
+  beats.last = t;
+  ctl.drive({enable: c.enable, v_t: c.v_t, v_r: c.v_r, auto: autonomy.held()}, now);
 }
-setInterval(heartbeat, HEARTBEAT_MS);
+setInterval(() => heartbeat(false), HEARTBEAT_MS);
 setInterval(() => { if (!S.owner) ctl.send({type: "ping"}); }, 1000);
 
 // ---------------------------------------------------------------- buttons -----------------
