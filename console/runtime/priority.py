@@ -29,7 +29,8 @@ def realtime_priority() -> str:
 
 def best_effort() -> int | None:
     """Lower the calling process's priority by :data:`BEST_EFFORT_NICE`; its new niceness,
-    or None where the OS has no ``nice``."""
+    or None where the OS has no ``nice`` (or ``SNAKE_NO_NICE`` is set in the environment, to
+    measure what the lower priority buys: ``bench/page_bench.py``)."""
     if os.environ.get("SNAKE_NO_NICE"):
         return None
     try:
