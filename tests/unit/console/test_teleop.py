@@ -228,6 +228,23 @@ def test_stale_command_times_out(gate: TeleopGate, clock: Clock):
     assert gate.command(clock.t + 1.0)[2] is Status.STALE_COMMAND
 
 
+def test_a_stalled_page_is_stale_at_once_and_a_fresh_command_resumes(gate: TeleopGate,
+                                                                    clock: Clock):
+    """The page's heartbeat Worker marks its neutral heartbeat ``stalled`` when the page said
+    nothing for the timeout (docs/design.md §10.4 rule 3, §10.5)."""
+    gate.connect("a")
+    drive(gate, "a")
+    stalled = TeleopMsg(type="teleop", seq=5, enable=False, v_t=0.0, v_r=0.0, stalled=True)
+    assert parse_message(json.dumps(stalled.model_dump())) == stalled
+    gate.handle("a", stalled)
+    assert gate.command() == (0.0, 0.0, Status.STALE_COMMAND)  # not idle: the page went quiet
+    clock.t += 0.1
+    gate.handle("a", teleop(6, 0.05))
+    assert gate.command() == (0.05, 0.0, Status.OK)
+    with pytest.raises(MessageError):
+        parse_message('{"type":"teleop","seq":7,"enable":false,"v_t":0,"v_r":0,"stalled":1}')
+
+
 def test_an_older_clock_cannot_keep_a_command_alive(gate: TeleopGate, clock: Clock):
     gate.connect("a")
     drive(gate, "a")
