@@ -34,13 +34,13 @@ conn = reconnecting(wsBase + "/ws/control", {
 });
 
 onmessage = (e) => {
-  const m = e.data || {};
-  if (m.op === "drive") {
+  const req = e.data || {};  // (not `m`: that is the state, for the schema test)
+  if (req.op === "drive") {
     clearTimeout(lease);
     lease = setTimeout(() => sender.stall(), leaseMs);
-    sender.drive(m.cmd, !!m.now);
-  } else if (m.op === "send") {
-    conn.send(m.msg);
+    sender.drive(req.cmd, !!req.now);
+  } else if (req.op === "send") {
+    conn.send(req.msg);
   }
 };
 setInterval(() => sender.beat(), BEAT_MS);
