@@ -5,7 +5,7 @@
 
 import {makeCamera} from "./camera.js";
 import {makeApi, reconnecting, wsBase} from "./net.js";
-import {makeControl} from "./control.js";
+import {makeControl} from "./channel.js";
 import {clamp, makeInput} from "./input.js";
 import {$, banner, makeCharts, makeParamForm, renderConnection, renderLate, renderReplay, renderState}
   from "./view.js";
@@ -31,7 +31,7 @@ let dirty = true;
 const changed = () => { dirty = true; };
 
 // ---------------------------------------------------------------- control socket ----------
-// The heartbeat goes out from a Worker (control.js, beat_worker.js), so a busy main thread
+// The heartbeat goes out from a Worker (channel.js, beat_worker.js), so a busy main thread
 // does not delay it; ?beat=page sends it from this page instead.
 const ctl = makeControl({
   open() { S.controlOpen = true; S.seq = 0; changed(); },
