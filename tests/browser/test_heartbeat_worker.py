@@ -96,3 +96,19 @@ def test_a_hung_page_stops_the_robot_within_the_timeout(make_console, new_page):
     wait_moving(c, timeout=5.0)
     page.keyboard.up("w")
     assert time_until_stopped(c) < STOP_WITHIN
+
+
+def test_a_worker_that_cannot_load_leaves_the_page_sending(make_console, new_page):
+    """The Worker's script refused (here: its request aborted): the page sends the heartbeat
+    itself, and drives."""
+    c = make_console()
+    page = new_page()
+    page.route("**/js/beat_worker.js", lambda route: route.abort())
+    page = open_console(page, c)
+    assert page.evaluate("snakeConsole.beatMode").startswith("page"), \
+        page.evaluate("snakeConsole.beatMode")
+    page.locator("#status").click()
+    page.keyboard.down("w")
+    wait_moving(c)
+    page.keyboard.up("w")
+    assert time_until_stopped(c) < STOP_WITHIN

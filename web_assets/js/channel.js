@@ -16,14 +16,21 @@ function report(handlers, ev) {
   else if (ev.ev === "close") handlers.close({code: ev.code});
 }
 
+// The Worker, and the page's own sender if the Worker cannot start (its script refused or
+// failed to load: an `error` event, not an exception, so it comes after this returns).
 function inWorker(handlers) {
   const w = new Worker(new URL("./beat_worker.js", import.meta.url), {type: "module"});
-  w.onmessage = (e) => report(handlers, e.data);
-  return {
+  const ch = {
     mode: "worker",
     send(msg) { w.postMessage({op: "send", msg}); return true; },
     drive(cmd, now) { w.postMessage({op: "drive", cmd, now: !!now}); },
   };
+  w.onmessage = (e) => report(handlers, e.data);
+  w.onerror = () => {
+    w.terminate();
+    Object.assign(ch, onPage(handlers), {mode: "page (the Worker failed)"});
+  };
+  return ch;
 }
 
 function onPage(handlers) {

@@ -23,7 +23,7 @@ const S = {  // page state, exposed as window.snakeConsole for tests and debuggi
   clientId: null, owner: false, estop: false, seq: 0, limits: {v_t_max: 0.1, v_r_max: 0.5},
   controlOpen: false, stateOpen: false, lastAck: 0, lastState: null, lastStateAt: 0,
   lastError: null, cmd: {enable: false, v_t: 0, v_r: 0, source: "none"}, sent: 0, errors: 0,
-  lateMs: 0, sendTimes: [], beatMode: null,
+  lateMs: 0, sendTimes: [],
   config: {statuses: [], params: []},
 };
 window.snakeConsole = S;
@@ -60,7 +60,7 @@ const ctl = makeControl({
   },
   close() { S.controlOpen = false; S.owner = false; changed(); },
 }, beatMode);
-S.beatMode = ctl.mode;
+Object.defineProperty(S, "beatMode", {get: () => ctl.mode, enumerable: true});
 
 // ---------------------------------------------------------------- inputs and heartbeat ----
 function estop() {
