@@ -56,6 +56,12 @@ class SlamConfig:
     gap_max_window_xy : cap of that window in x and y, m.
     gap_level : map level the gap search scores (branch and bound, ``branch_bound.py``).
     gap_candidates : its best poses refined by Gauss–Newton (wide windows hold look-alikes).
+    gap_accel_psd, gap_angular_accel_psd : q_xy (m²/s³, per axis) and q_θ (rad²/s³), the
+        power spectral densities of the platform's white-noise acceleration about constant
+        velocity: the extrapolator's prediction has the covariance diag(q_xy, q_xy, q_θ)·dt³/3
+        and the gap search weighs its candidates against it (``recovery.gap_score``; 0 = the
+        scan alone decides). Defaults: the largest of the fits to the constant-velocity errors
+        of the every-scan MIT trajectory over 2, 4 and 8 scans (docs/slam.md, "Gaps").
     center_world : world position (m) of the map centre (the first pose is the world origin).
     """
 
@@ -95,3 +101,6 @@ class SlamConfig:
     gap_max_window_xy: float = 2.0
     gap_level: int = 1
     gap_candidates: int = 8
+    gap_accel_psd: float = 0.16
+    gap_angular_accel_psd: float = 0.85
+    gap_see_through: bool = True

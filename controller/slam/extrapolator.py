@@ -17,6 +17,13 @@ velocity is estimated from the poses the matcher produced, not from a sensor; ou
   prediction; the window is that, capped (``window``). At a dense scan rate it is a few
   centimetres and the plain Gauss–Newton match covers it; over a gap it grows quadratically
   and the correlative search has to cover it (``processor``, ``recovery.gap_search``).
+* **Prior.** Within the window the truth is not equally likely everywhere: the prediction is
+  the mean of a constant-velocity model driven by continuous white-noise acceleration of power
+  spectral density q (Bar-Shalom, Li, Kirubarajan, "Estimation with Applications to Tracking
+  and Navigation", 2001, §6.2.2), whose position (and heading) variance after dt s is
+  q·dt³/3. ``covariance`` is that, diag(q_xy, q_xy, q_θ)·dt³/3 (m², rad²): the gap search
+  weighs its candidates against it, so a look-alike far from the prediction (a corridor seen
+  turned 180°) needs more evidence than one near it (``recovery.gap_search``).
 
 Poses are (x m, y m, θ rad) of the base in the map frame; times are the scans' own, in s.
 """
@@ -38,12 +45,15 @@ class Prediction:
     pose_world : (3,) predicted pose (x m, y m, θ rad) of the base in the map frame.
     dt : s since the last matched pose (0 without usable times).
     window_xy, window_theta : half widths (m, rad) within which the truth is expected.
+    covariance : (3, 3) covariance of the prediction (m², rad², map frame), None when the
+        extrapolator has no noise densities (``accel_psd``, ``angular_accel_psd`` zero).
     """
 
     pose_world: np.ndarray
     dt: float
     window_xy: float
     window_theta: float
+    covariance: np.ndarray | None = None
 
 
 @dataclass
@@ -52,6 +62,9 @@ class PoseExtrapolator:
 
     accel, angular_accel : the platform's acceleration bounds (m/s², rad/s²) setting the window.
     max_window_xy, max_window_theta : caps of the window (m, rad; θ at most π).
+    accel_psd, angular_accel_psd : q_xy (m²/s³, each of x and y) and q_θ (rad²/s³), the power
+        spectral densities of the white-noise acceleration around constant velocity: the
+        prediction's covariance (0 = none).
     period_samples : time steps whose median is the scan period T.
     """
 
@@ -60,6 +73,8 @@ class PoseExtrapolator:
     max_window_xy: float = 2.0
     max_window_theta: float = np.pi
     period_samples: int = 15
+    accel_psd: float = 0.0
+    angular_accel_psd: float = 0.0
     _poses: list = field(default_factory=list, init=False, repr=False)
     _steps: deque = field(default_factory=deque, init=False, repr=False)
 
@@ -90,7 +105,14 @@ class PoseExtrapolator:
         if n != n_prev:
             delta = twist_motion(motion_twist(delta) * (n / n_prev))
         dt = max(t - t1, 0.0)
-        return Prediction(compose(p1, delta), dt, *self.window(dt))
+        return Prediction(compose(p1, delta), dt, *self.window(dt), self.covariance(dt))
+
+    def covariance(self, dt: float) -> np.ndarray | None:
+        """diag(q_xy, q_xy, q_θ)·dt³/3 (m², rad²): the constant-velocity prediction's spread
+        after ``dt`` s under white-noise acceleration (module docstring); None without q."""
+        if self.accel_psd <= 0 or self.angular_accel_psd <= 0 or dt <= 0:
+            return None
+        return np.diag([self.accel_psd, self.accel_psd, self.angular_accel_psd]) * dt ** 3 / 3.0
 
     def window(self, dt: float) -> tuple[float, float]:
         """Half widths (m, rad) of where the truth can be after ``dt`` s: ½·a·dt², ½·α·dt²."""

@@ -154,7 +154,9 @@ class SlamProcessor:
         self.n_map_updates = 0
         self._laser = np.asarray(cfg.laser_pose_base, dtype=float)
         self.extrapolator = PoseExtrapolator(cfg.gap_accel, cfg.gap_angular_accel,
-                                             max_window_xy=cfg.gap_max_window_xy)
+                                             max_window_xy=cfg.gap_max_window_xy,
+                                             accel_psd=cfg.gap_accel_psd,
+                                             angular_accel_psd=cfg.gap_angular_accel_psd)
         """Constant-velocity guess and window without a motion prior (``extrapolator.py``)."""
         self._pooled = PooledLevel()
         self.n_gap_searches = 0
@@ -224,7 +226,11 @@ class SlamProcessor:
                            prior_info=prior_info, decide_all_levels=gap is not None)
             if gap is not None and len(points_base) >= 10:
                 result, _ = self._timed(gap_search, guess, points_base, gap.window_xy,
-                                        gap.window_theta, result, gap=True)
+                                        gap.window_theta, result, gap=True,
+                                        prior_cov=gap.covariance,
+                                        scan_sigma=cfg.scan_sigma,
+                                        rays_origin=self._laser[:2] if cfg.gap_see_through
+                                        else None)
             fit = self.fit(result.pose_world, points_base)
             if cfg.recovery and fit < cfg.fit_min and len(points_base) >= 10:
                 searched = True

@@ -37,6 +37,7 @@ from .correlative import correlative_search
 from .grid import GridLevel, MultiResolutionMap
 from .interp import interpolate
 from .matcher import MatchResult, coarse_to_fine, decision_cost, scan_cost
+from .rays import see_through_cost
 
 
 def scan_fit(level: GridLevel, pose_world: np.ndarray, points_base: np.ndarray) -> float:
@@ -86,19 +87,49 @@ def _candidates(grid_map: MultiResolutionMap, pooled, centre: np.ndarray,
 
 def gap_search(grid_map: MultiResolutionMap, pooled, centre: np.ndarray,
                points_base: np.ndarray, window_xy: float, window_theta: float,
-               plain: MatchResult, s: SearchSettings) -> tuple[MatchResult, bool]:
+               plain: MatchResult, s: SearchSettings, prior_cov: np.ndarray | None = None,
+               scan_sigma: float = 0.3, rays_origin: np.ndarray | None = None
+               ) -> tuple[MatchResult, bool]:
     """Search the extrapolator's window around ``centre``; the refined candidate with the
-    lowest ``decision_cost`` replaces ``plain`` if it is lower than the plain match's.
+    lowest ``gap_score`` replaces ``plain`` if it is lower than the plain match's.
+    ``prior_cov`` is the prediction's covariance (m², rad²; None: the scan alone decides).
     Returns (the chosen match, whether a candidate replaced the plain match)."""
-    best, best_cost = plain, decision_cost(grid_map, plain.pose_world, points_base)
+    def score(pose: np.ndarray) -> float:
+        return gap_score(grid_map, pose, points_base, centre, prior_cov, scan_sigma,
+                         rays_origin, s.points)
+
+    best, best_cost = plain, score(plain.pose_world)
     replaced = False
-    for pose, H, score, steps, _ in _candidates(grid_map, pooled, centre, points_base,
-                                                window_xy, window_theta, s):
-        cost = decision_cost(grid_map, pose, points_base)
+    for pose, H, sc, steps, _ in _candidates(grid_map, pooled, centre, points_base,
+                                             window_xy, window_theta, s):
+        cost = score(pose)
         if cost < best_cost:
             pose[2] = wrap_angle(pose[2])
-            best, best_cost, replaced = MatchResult(pose, H, score, steps), cost, True
+            best, best_cost, replaced = MatchResult(pose, H, sc, steps), cost, True
     return best, replaced
+
+
+def gap_score(grid_map: MultiResolutionMap, pose: np.ndarray, points_base: np.ndarray,
+              predicted: np.ndarray, prior_cov: np.ndarray | None, scan_sigma: float,
+              rays_origin: np.ndarray | None = None, ray_points: int = 120) -> float:
+    """The gap search's rule between far-apart hypotheses: −2 log of scan likelihood × prior,
+
+    ``d / (L·σ_M²) + eᵀ Σ⁻¹ e``,
+
+    d = ``decision_cost`` (Σ(1 − M)² summed over the L coarse levels: their mean is one
+    look at the same beams, not L independent ones), σ_M = ``scan_sigma`` (a beam's residual
+    1 − M, as in the fusion), e = pose − ``predicted`` (θ wrapped) and Σ = ``prior_cov`` the
+    extrapolator's covariance. Without a prior it is ``d`` alone (the same order)."""
+    d = decision_cost(grid_map, pose, points_base)
+    if rays_origin is not None:
+        d += sum(see_through_cost(level, pose, points_base, rays_origin, ray_points)
+                 for level in (grid_map.levels[1:] or grid_map.levels))
+    if prior_cov is None:
+        return d
+    n_levels = max(len(grid_map.levels) - 1, 1)
+    e = np.asarray(pose, dtype=float) - predicted
+    e[2] = wrap_angle(e[2])
+    return float(d / (n_levels * scan_sigma ** 2) + e @ np.linalg.solve(prior_cov, e))
 
 
 def recover(grid_map: MultiResolutionMap, pooled, guess: np.ndarray, points_base: np.ndarray,
