@@ -9,7 +9,8 @@ content), matches every scan, and writes
 
 With ``--relations`` the Freiburg relation error is printed as the last line of stdout; the line
 before it gives the scans, the time per scan and how many scans needed the recovery search.
-``--every K`` keeps every K-th scan (gaps between scans), ``--limit N`` the first N scans.
+``--every K`` keeps every K-th scan (gaps between scans), ``--start S`` begins at scan S (the
+K thinnings of a log: S = 0 … K − 1), ``--limit N`` the first N scans.
 Progress goes to stderr. Examples::
 
     snake-console slam ../shared/data/slam/mit-csail.clf \\
@@ -57,6 +58,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--every", type=int, default=1, metavar="K",
                         help="keep every K-th scan only (gaps between scans: robustness test; "
                         "the relation error then interpolates the skipped scans' poses)")
+    parser.add_argument("--start", type=int, default=0, metavar="S",
+                        help="begin at scan S of the log (with --every K: the K thinnings of a "
+                        "log are --start 0 … K−1); relations before it are left out")
     parser.add_argument("--limit", type=int, metavar="N",
                         help="only the first N scans of the log (before --every); relations "
                         "beyond them are left out")
@@ -230,7 +234,11 @@ def main(args: argparse.Namespace) -> int:
     records = read_carmen(args.log) if fmt == "carmen" else read_dat(args.log)
     if args.every < 1:
         raise SystemExit(f"slam: --every must be ≥ 1, got {args.every}")
-    records = records[:args.limit][::args.every]
+    if args.start < 0:
+        raise SystemExit(f"slam: --start must be ≥ 0, got {args.start}")
+    records = records[:args.limit][args.start::args.every]
+    if not records:
+        raise SystemExit(f"slam: no scans left (--start {args.start}, --limit {args.limit})")
     config = build_config(fmt, args)
     log = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr))
     log(f"slam: {args.log}: {fmt} log, {len(records)} scans; {config}")
@@ -264,6 +272,8 @@ def main(args: argparse.Namespace) -> int:
         rel = read_relations(args.relations)
         if args.limit is not None:
             rel = rel[np.max(rel[:, :2], axis=1) <= times[-1] + 1e-3]
+        if args.start > 0:
+            rel = rel[np.min(rel[:, :2], axis=1) >= times[0] - 1e-3]
         err = relation_error(times, poses, rel, interpolate=args.every > 1)
         print(f"translation {err.trans_mean:.4f} ± {err.trans_std:.4f} m, rotation "
               f"{err.rot_mean_deg:.3f} ± {err.rot_std_deg:.3f} deg ({err.n} relations, "
