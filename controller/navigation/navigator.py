@@ -77,12 +77,37 @@ def plan_job(kind: str, m: MapInput, start: np.ndarray, goal: np.ndarray | None,
     "goal") or to the nearest reachable frontier (kind "explore"); ``body`` (K, 2) points
     along the trailing links, an obstacle of ``body_radius`` (m) for the plan; the path may
     start up to ``snap`` (m) from ``start`` when the head itself is too near an obstacle (its
-    own body); ``low`` (L, 2) obstacle points the map does not hold (:mod:`.low_layer`),
-    costly cells for the plan (``low_cost``), and of those ``low_hard`` (H, 2), seen from so
-    near that they are obstacles. A plain function of its arguments, so that it can run in
-    a worker process."""
-    if low_hard is not None and len(low_hard):
-        m = MapInput(stamp_image(m.image, m.origin, m.resolution, low_hard), m.origin,
+    own body); ``low`` (L, 2) obstacle points the map does not hold (:mod:`.low_layer`), and
+    of those ``low_hard`` (H, 2), seen from so near that they lie where their obstacle is.
+
+    Two tries (docs/autonomy.md §1.8): first every point of ``low`` is an obstacle, like an
+    occupied map cell (each says an obstacle lies within its spread of it); when that leaves
+    no path, only ``low_hard`` are, and the other points are costly cells (``low_cost``): a
+    far point may lie in free space (a cone's point is on its axis), and a passage the far
+    points close may be open. A plain function of its arguments, so that it can run in a
+    worker process."""
+    if low is None or not len(low):
+        return _plan_stamped(kind, m, start, goal, tolerance, radius, p, exclude, body,
+                             body_radius, snap, None, None)
+    first = _plan_stamped(kind, m, start, goal, tolerance, radius, p, exclude, body,
+                          body_radius, snap, None, low)
+    if first.ok:
+        return first
+    plan = _plan_stamped(kind, m, start, goal, tolerance, radius, p, exclude, body,
+                         body_radius, snap, low, low_hard)
+    plan.duration += first.duration
+    return plan
+
+
+def _plan_stamped(kind: str, m: MapInput, start: np.ndarray, goal: np.ndarray | None,
+                  tolerance: float, radius: float, p: NavParams, exclude: np.ndarray | None,
+                  body: np.ndarray | None, body_radius: float, snap: float,
+                  low: np.ndarray | None, hard: np.ndarray | None) -> Plan:
+    """One plan with the points ``hard`` (H, 2) stamped into the map as occupied cells and
+    the cells near ``low`` (L, 2) costly; the map's own cells decide when the coarse search
+    finds nothing."""
+    if hard is not None and len(hard):
+        m = MapInput(stamp_image(m.image, m.origin, m.resolution, hard), m.origin,
                      m.resolution, m.version)
     plan = _plan_once(kind, m, start, goal, tolerance, radius, p, exclude, body, body_radius,
                       snap, p.plan_resolution, low)
@@ -360,6 +385,10 @@ class Navigator:
                 return 0.0, 0.0
             self.stop(GOAL_REACHED, "goal reached")
             return 0.0, 0.0
+        near = self.low.hard(p.margin)
+        if len(near):  # seen from near, they lie where the obstacle is: the check keeps them
+            points = np.vstack([np.asarray(points, float).reshape(-1, 2), near])
+            tree = None
         res = local_check(w, desired, points, self.half_length, self.half_width, p.speed,
                           p.v_r_max, p.horizon, p.samples, p.check_margin, p.n_v, p.n_w,
                           tree=tree)

@@ -7,8 +7,8 @@ The search is Dijkstra's algorithm, i.e. A* with a zero heuristic, run in C by
 heuristic expands fewer cells, but each costs a microsecond or more in the interpreter, and
 the whole-grid search in C is faster than that (``bench/nav_bench.py`` measures both on the
 same grid). It also yields the cost to go from every cell, which :func:`plan_to_goal` uses to
-start the path at the nearest cell the head may be in when it is itself too near an
-obstacle.
+start the path at the nearest cell the head may be in, and reach the goal from, when it is
+itself too near an obstacle.
 
 Edge cost = step length (res or res·√2) × the mean of the two cells' multipliers
 1 + w·max(0, (c_soft − c) / (c_soft − r)) (+ ``unknown_cost`` in unknown cells), c the
@@ -109,17 +109,22 @@ def graph(grid: PlanGrid, costs: np.ndarray) -> csr_matrix:
 
 
 def _nearest_traversable(grid: PlanGrid, xy: np.ndarray, within: float,
-                         sight: bool = False) -> np.ndarray | None:
+                         sight: bool = False,
+                         among: np.ndarray | None = None) -> np.ndarray | None:
     """The traversable cell (row, col) nearest to point ``xy`` within ``within`` m, or None;
     with ``sight``, only one the straight line from ``xy`` reaches without crossing an
-    occupied cell (the head's start: it may not jump through the wall it stands at)."""
+    occupied cell (the head's start: it may not jump through the wall it stands at); with
+    ``among`` (H, W) bool, only one of those cells (the start: one the goal is reached from)."""
     rc = grid.cell_of(xy)
     n = int(np.ceil(within / grid.resolution)) + 1
     r0, c0 = max(rc[0] - n, 0), max(rc[1] - n, 0)
     r1, c1 = min(rc[0] + n + 1, grid.shape[0]), min(rc[1] + n + 1, grid.shape[1])
     if r0 >= r1 or c0 >= c1:
         return None
-    rows, cols = np.nonzero(grid.traversable[r0:r1, c0:c1])
+    ok = grid.traversable[r0:r1, c0:c1]
+    if among is not None:
+        ok = ok & among[r0:r1, c0:c1]
+    rows, cols = np.nonzero(ok)
     if len(rows) == 0:
         return None
     cells = np.stack([rows + r0, cols + c0], axis=1)
@@ -222,8 +227,10 @@ def plan_to_goal(grid: PlanGrid, start_xy, goal_xy, tolerance: float, clearance_
     """A path from the head at ``start_xy`` to ``goal_xy`` (map, m).
 
     The goal may move to the nearest traversable cell within ``tolerance`` (m) of it, the
-    start to the nearest within ``snap`` (m) of the head (a head already nearer than r to an
-    obstacle leaves the way it can). Otherwise the plan is "no_path" and says why.
+    start to the nearest within ``snap`` (m) of the head, in its sight, from which the goal
+    is reached (a head already nearer than r to an obstacle leaves the way it can; the
+    nearest cell of all may lie in a pocket the inflation closes, docs/autonomy.md §1.4).
+    Otherwise the plan is "no_path" and says why.
     """
     t0 = time.perf_counter()
     start_xy, goal_xy = np.asarray(start_xy, float), np.asarray(goal_xy, float)
@@ -235,15 +242,17 @@ def plan_to_goal(grid: PlanGrid, start_xy, goal_xy, tolerance: float, clearance_
     if goal_rc is None:
         return fail("the goal is inside an obstacle or closer to one than the inflation "
                     f"radius {grid.radius:.3f} m (nothing free within {tolerance:.2f} m)")
-    start_rc = _nearest_traversable(grid, start_xy, snap, sight=True)
-    if start_rc is None:
+    if _nearest_traversable(grid, start_xy, snap, sight=True) is None:
         return fail(f"the head is boxed in: no free cell within {snap:.2f} m")
     w = grid.shape[1]
-    source, start = int(goal_rc[0] * w + goal_rc[1]), int(start_rc[0] * w + start_rc[1])
+    source = int(goal_rc[0] * w + goal_rc[1])
     G = graph(grid, cell_costs(grid, clearance_soft, clearance_weight, unknown_cost, low_cost))
     dist, pred = dijkstra(G, directed=True, indices=source, return_predecessors=True)
-    if not np.isfinite(dist[start]):
+    start_rc = _nearest_traversable(grid, start_xy, snap, sight=True,
+                                    among=np.isfinite(dist).reshape(grid.shape))
+    if start_rc is None:
         return fail("no path: the goal cannot be reached through the free cells of the map")
+    start = int(start_rc[0] * w + start_rc[1])
     cells = _chain(pred, start, source)
     goal_cell = grid.cell_of(goal_xy)
     goal_free = bool(grid.inside(goal_cell) and grid.traversable[tuple(goal_cell)])

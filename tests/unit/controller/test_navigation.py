@@ -645,3 +645,91 @@ def test_the_start_does_not_snap_through_the_wall_the_head_stands_at():
     seen = _nearest_traversable(g, head, 0.3, sight=True)
     assert blind is not None and through_wall(blind)
     assert seen is not None and not through_wall(seen)
+
+
+def test_the_start_snaps_to_a_cell_the_goal_is_reached_from():
+    """The head stands where no cell is traversable (its own body's band, a low point read
+    from near). The nearest traversable cell in its sight lies in a pocket the inflation
+    closes; a cell a little farther opens to the goal. The path starts there: field C's head,
+    beside the newspaper with its body behind it, snapped into the pocket between the two and
+    stopped with no_path though the way round the newspaper was open."""
+    from controller.navigation.planner import _nearest_traversable
+
+    text = """
+    ....................
+    ....................
+    ....................
+    ....................
+    ######.#############
+    ######.#############
+    ....#...#...........
+    ....#...#...........
+    ....#...#...........
+    ....#####...........
+    ....................
+    """
+    img = image(text)
+    g = grid_of(img, radius=0.03)  # a cell beside a wall cell is not traversable
+    head = centre(img, 5, 6)  # in the slot through the wall: nothing traversable there
+    nearest = g.center_of(_nearest_traversable(g, head, 0.3, sight=True))
+    assert nearest[1] < head[1]  # the nearest cell is the one below, in the closed pocket
+    plan = plan_to_goal(g, head, centre(img, 1, 18), 0.1, 0.3, 2.0, snap=0.3)
+    assert plan.ok, plan.message
+    assert plan.path[1][1] > head[1]  # it leaves upwards, out through the slot
+    closed = plan_to_goal(g, head, centre(img, 10, 18), 0.1, 0.3, 2.0, snap=0.3)
+    assert not closed.ok and "cannot be reached" in closed.message  # below: walled off
+
+
+def test_far_low_points_are_obstacles_while_a_way_round_them_is_left():
+    """Every low-layer point is an obstacle for the plan's first try (inflated by r like an
+    occupied map cell), so a way round a far-read cluster keeps r from it even when the low
+    cost alone would let the path cross it; only when the points close the way does the plan
+    cross the far ones (the near ones stay obstacles)."""
+    from controller.navigation.low_layer import LowObstacles
+
+    m = corridor_map()
+    p = NavParams(plan_resolution=RES, low_cost=0.1)  # a cost too small to make a detour
+    nav = Navigator(L, HW, p)
+    cluster = np.stack([np.full(9, 3.0), np.linspace(0.8, 1.2, 9)], axis=1)  # in the middle
+    far = 0.4 * np.sin(np.radians(12.5))
+    low = LowObstacles()
+    low.add(cluster, m.image, m.origin, m.resolution, np.full(len(cluster), far))
+    assert len(low.hard(p.margin)) == 0
+    start, goal = np.array([0.5, 1.0]), np.array([5.5, 1.0])
+    plan = plan_job("goal", m, start, goal, 0.1, nav.radius, p, low=low.points,
+                    low_hard=low.hard(p.margin))
+    assert plan.ok
+    assert distance_to_box(densify(plan.path), cluster) >= nav.radius - RES / 2
+    cost_only = plan_to_goal(plan_grid(m.image, m.origin, RES, nav.radius, RES, low=low.points),
+                             start, goal, 0.1, p.clearance_soft, p.clearance_weight,
+                             low_cost=p.low_cost)
+    assert distance_to_box(densify(cost_only.path), cluster) < nav.radius - RES  # straight
+    wall = np.stack([np.full(40, 3.0), np.linspace(0.1, 1.9, 40)], axis=1)
+    low.add(wall, m.image, m.origin, m.resolution, np.full(len(wall), far))
+    across = plan_job("goal", m, start, goal, 0.1, nav.radius, p, low=low.points,
+                      low_hard=low.hard(p.margin))
+    assert across.ok, across.message  # the second try: through the far points
+
+
+def test_the_check_keeps_the_low_points_read_from_near():
+    """A point read from near (within margin / sin 12.5°) lies where its obstacle is: the
+    local check keeps it after the cone has turned away, so the head does not drive into a
+    low obstacle its sensors saw a moment ago (field C's head touched the newspaper with its
+    side, which no cone looked at any more)."""
+    from controller.navigation.low_layer import LowObstacles
+
+    m = corridor_map()
+    p = NavParams(plan_resolution=RES)
+    nav = Navigator(L, HW, p)
+    nav.start_goal((5.5, 1.0))
+    w = np.array([0.5, 1.0, np.pi])  # heading +x (θ_1 − π)
+    near = 0.05 * np.sin(np.radians(12.5))
+    ahead = pole((0.62, 1.0))
+    nav.low = LowObstacles()
+    v_t, _ = nav.update(0.0, w, np.zeros((0, 2)), m)
+    assert v_t > 0 and nav.report.check.verdict == CLEAR
+    nav.low.add(ahead, m.image, m.origin, m.resolution, np.full(len(ahead), near))
+    nav.update(0.05, w, np.zeros((0, 2)), m)  # the cone has turned away: no points now
+    assert nav.report.check.verdict != CLEAR
+    clr = arc_clearance(w, (nav.report.check.v_t, nav.report.check.v_r), ahead)
+    assert clr >= p.check_margin - 1e-9
