@@ -31,9 +31,9 @@ import numpy as np
 from bench.timing import median_ms
 from controller.navigation.grid import plan_grid
 from controller.navigation.local_check import local_check, local_check_reference
-from controller.navigation.navigator import MapInput, plan_job
 from controller.navigation.params import NavParams
 from controller.navigation.planner import _nearest_traversable, cell_costs, plan_to_goal, search_reference
+from controller.navigation.planning import MapInput, plan_job
 
 RES, N = 0.025, 400
 FREE, OCC = 102, 229  # p = 0.4 and 0.9, as the SLAM's first free and hit updates leave them

@@ -17,8 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from controller.navigation.navigator import MapInput, Navigator, body_points, plan_job
+from controller.navigation.navigator import Navigator
 from controller.navigation.params import NavParams
+from controller.navigation.planning import MapInput, body_points, plan_job
 from controller.world.field import Field, load_field
 
 RES = 0.025

@@ -36,8 +36,9 @@ import numpy as np
 from console.schema.actions import ActionRefused, AutonomyStopAction, ExploreAction, GoalAction
 from console.schema.state import AutonomyView, LocalCheckView
 from controller.navigation.low_layer import Reading
-from controller.navigation.navigator import MapInput, Navigator, NavReport, body_points
+from controller.navigation.navigator import Navigator, NavReport
 from controller.navigation.params import NavParams
+from controller.navigation.planning import MapInput, body_points
 from controller.robot import RobotParams
 from controller.sensors import sensor_rays_map, sigma_of_range
 from controller.status import Status

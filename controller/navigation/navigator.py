@@ -23,11 +23,13 @@ from typing import Any
 
 import numpy as np
 
-from .grid import UNKNOWN_VALUE, crop_window, plan_grid
+from .grid import UNKNOWN_VALUE
 from .local_check import BLOCKED, CheckResult, local_check
-from .low_layer import LowObstacles, Reading, stamp_image
+from .low_layer import LowObstacles, Reading
 from .params import NavParams
-from .planner import Plan, plan_to_frontier, plan_to_goal
+from .paths import distance_to_path, mapped_area, path_blocked
+from .planner import Plan
+from .planning import MapInput, plan_job
 from .pure_pursuit import PurePursuit
 
 IDLE, PLANNING, DRIVING, WAITING, PAUSED, STOPPED = (
@@ -37,18 +39,6 @@ IDLE, PLANNING, DRIVING, WAITING, PAUSED, STOPPED = (
 GOAL_REACHED, NO_PATH, BLOCKED_REASON, EXPLORED = "goal_reached", "no_path", "blocked", "explored"
 """Reasons the navigator itself stops for (the console adds stale, overridden, released,
 e_stop, fault)."""
-
-
-@dataclass(frozen=True)
-class MapInput:
-    """The SLAM map as the planner reads it (see :mod:`controller.navigation.grid`)."""
-
-    image: np.ndarray
-    """(H, W) uint8 occupancy × 255, 127 unknown; ``image[r, c]`` at origin + (c, r)·res."""
-    origin: np.ndarray
-    """(2,) lower-left corner of ``image[0, 0]`` (m, map frame)."""
-    resolution: float
-    version: int
 
 
 class _Done:
@@ -66,135 +56,6 @@ class _Done:
 
 def _inline(fn: Callable, *args: Any) -> _Done:
     return _Done(fn(*args))
-
-
-def plan_job(kind: str, m: MapInput, start: np.ndarray, goal: np.ndarray | None,
-             tolerance: float, radius: float, p: NavParams,
-             exclude: np.ndarray | None = None, body: np.ndarray | None = None,
-             body_radius: float = 0.0, snap: float = 0.3, low: np.ndarray | None = None,
-             low_hard: np.ndarray | None = None) -> Plan:
-    """Build the planning grid of map ``m`` and plan from ``start`` (2,) to ``goal`` (kind
-    "goal") or to the nearest reachable frontier (kind "explore"); ``body`` (K, 2) points
-    along the trailing links, an obstacle of ``body_radius`` (m) for the plan; the path may
-    start up to ``snap`` (m) from ``start`` when the head itself is too near an obstacle (its
-    own body); ``low`` (L, 2) obstacle points the map does not hold (:mod:`.low_layer`), and
-    of those ``low_hard`` (H, 2), seen from so near that they lie where their obstacle is.
-
-    With low points, two tries (docs/autonomy.md §1.8). First the plan keeps to what the
-    sensors have seen: every point of ``low`` is an obstacle like an occupied map cell (each
-    says an obstacle lies within its spread of it), and a goal plan crosses no unknown cell
-    (the layer is evidence of obstacles the laser misses, glass or low ones, so the unknown
-    may hide more). When that leaves no path, only ``low_hard`` are obstacles, the other
-    points are costly cells (``low_cost``: a far point may lie in free space, a cone's point
-    is on its axis) and unknown cells count as configured. A plain function of its
-    arguments, so that it can run in a worker process."""
-    if low is None or not len(low):
-        return _plan_stamped(kind, m, start, goal, tolerance, radius, p, exclude, body,
-                             body_radius, snap, None, None)
-    seen = p.updated(unknown="occupied") if kind == "goal" else p
-    first = _plan_stamped(kind, m, start, goal, tolerance, radius, seen, exclude, body,
-                          body_radius, snap, None, low)
-    if first.ok:
-        return first
-    plan = _plan_stamped(kind, m, start, goal, tolerance, radius, p, exclude, body,
-                         body_radius, snap, low, low_hard)
-    plan.duration += first.duration
-    return plan
-
-
-def _plan_stamped(kind: str, m: MapInput, start: np.ndarray, goal: np.ndarray | None,
-                  tolerance: float, radius: float, p: NavParams, exclude: np.ndarray | None,
-                  body: np.ndarray | None, body_radius: float, snap: float,
-                  low: np.ndarray | None, hard: np.ndarray | None) -> Plan:
-    """One plan with the points ``hard`` (H, 2) stamped into the map as occupied cells and
-    the cells near ``low`` (L, 2) costly; the map's own cells decide when the coarse search
-    finds nothing."""
-    if hard is not None and len(hard):
-        m = MapInput(stamp_image(m.image, m.origin, m.resolution, hard), m.origin,
-                     m.resolution, m.version)
-    plan = _plan_once(kind, m, start, goal, tolerance, radius, p, exclude, body, body_radius,
-                      snap, p.plan_resolution, low)
-    if kind == "goal" and not plan.ok and p.plan_resolution > 1.5 * m.resolution:
-        # The coarse cells only speed the search up: a passage whose free band for the head's
-        # centre is narrower than about one coarse cell has no coarse path. The map's own
-        # cells decide (docs/autonomy.md §1.2).
-        fine = _plan_once(kind, m, start, goal, tolerance, radius, p, exclude, body,
-                          body_radius, snap, m.resolution, low)
-        fine.duration += plan.duration
-        return fine if fine.ok else plan
-    return plan
-
-
-def _plan_once(kind: str, m: MapInput, start: np.ndarray, goal: np.ndarray | None,
-               tolerance: float, radius: float, p: NavParams, exclude: np.ndarray | None,
-               body: np.ndarray | None, body_radius: float, snap: float,
-               plan_resolution: float, low: np.ndarray | None) -> Plan:
-    f = max(1, int(round(plan_resolution / m.resolution)))
-    known = m.image != UNKNOWN_VALUE
-    points = [start] + ([goal] if goal is not None else [])
-    # exploration needs only the known cells and the unknown ones just beside them
-    window = crop_window(m.image.shape, m.origin, m.resolution, known, points,
-                         2 * plan_resolution if kind == "explore" else p.pad, f)
-    unknown = "untraversable" if kind == "explore" else p.unknown
-    grid = plan_grid(m.image, m.origin, m.resolution, radius, plan_resolution, p.occupied,
-                     unknown, window, hole_area=p.unknown_min_area, body=body,
-                     body_radius=body_radius, head=start, low=low)
-    if kind == "explore":
-        return plan_to_frontier(grid, start, p.frontier_min_size, p.clearance_soft,
-                                p.clearance_weight, exclude=exclude, snap=snap,
-                                low_cost=p.low_cost)
-    return plan_to_goal(grid, start, goal, tolerance, p.clearance_soft, p.clearance_weight,
-                        p.unknown_cost if p.unknown == "free" else 0.0, snap=snap,
-                        low_cost=p.low_cost)
-
-
-def body_points(q: np.ndarray, l: float, step: float = 0.0125) -> np.ndarray:
-    """(K, 2) points (m, map frame) every ``step`` along the centre lines of links 2..n of
-    configuration ``q`` (docs/design.md §1: link i runs from p_i − l e_i to p_i + l e_i)."""
-    from controller.kinematics import link_angles, link_centers
-
-    theta = link_angles(q)
-    p = link_centers(q, l, theta)[1:]
-    e = np.stack([np.cos(theta), np.sin(theta)], axis=1)[1:] * l
-    u = np.linspace(-1.0, 1.0, max(2, int(np.ceil(2 * l / step)) + 1))
-    return (p[:, None, :] + u[None, :, None] * e[:, None, :]).reshape(-1, 2)
-
-
-def distance_to_path(xy: np.ndarray, path: np.ndarray) -> np.ndarray:
-    """(K,) distance (m) from points (K, 2) to the polyline ``path`` (M, 2)."""
-    xy = np.asarray(xy, float).reshape(-1, 2)
-    if len(path) == 1:
-        return np.linalg.norm(xy - path[0], axis=1)
-    a, b = path[:-1], path[1:]
-    ab = b - a
-    L2 = np.maximum(np.sum(ab * ab, axis=1), 1e-12)
-    s = np.clip(np.einsum("kmd,md->km", xy[:, None] - a[None], ab) / L2, 0.0, 1.0)
-    near = a[None] + s[..., None] * ab[None]
-    return np.min(np.linalg.norm(xy[:, None] - near, axis=2), axis=1)
-
-
-def path_blocked(m: MapInput, path: np.ndarray, radius: float, occupied: float) -> bool:
-    """True when an occupied cell of ``m`` lies nearer than ``radius`` − half a cell to the
-    polyline ``path`` (the map changed along it)."""
-    if len(path) == 0:
-        return False
-    lo = np.floor((path.min(axis=0) - radius - m.origin) / m.resolution).astype(int)
-    hi = np.ceil((path.max(axis=0) + radius - m.origin) / m.resolution).astype(int) + 1
-    h, w = m.image.shape
-    c0, r0 = np.maximum(lo, 0)
-    c1, r1 = min(hi[0], w), min(hi[1], h)
-    if c0 >= c1 or r0 >= r1:
-        return False
-    rows, cols = np.nonzero(m.image[r0:r1, c0:c1] > occupied * 255.0)
-    if len(rows) == 0:
-        return False
-    cells = m.origin + (np.stack([cols + c0, rows + r0], axis=1) + 0.5) * m.resolution
-    return bool(np.any(distance_to_path(cells, path) < radius - 0.5 * m.resolution))
-
-
-def mapped_area(m: MapInput) -> float:
-    """Area (m²) of the cells the map has seen."""
-    return float(np.count_nonzero(m.image != UNKNOWN_VALUE)) * m.resolution ** 2
 
 
 @dataclass

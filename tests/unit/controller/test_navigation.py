@@ -11,14 +11,16 @@ import pytest
 
 from controller.navigation.grid import UNKNOWN_VALUE, plan_grid
 from controller.navigation.local_check import BLOCKED, CLEAR, STEERED, arcs, local_check, rect_distance
-from controller.navigation.navigator import MapInput, Navigator, path_blocked, plan_job
+from controller.navigation.navigator import Navigator
 from controller.navigation.params import NavParams
+from controller.navigation.paths import path_blocked
 from controller.navigation.planner import (
     cell_costs,
     plan_to_frontier,
     plan_to_goal,
     search_reference,
 )
+from controller.navigation.planning import MapInput, plan_job
 from controller.robot import ConfigError
 
 RES = 0.05
@@ -384,7 +386,7 @@ def test_the_head_cannot_plan_back_through_its_own_body():
     """A corridor 0.4 m wide, closed to the east: the head faces east with its body trailing
     west. A goal to the west is reachable for a point, not for a head that drives only
     forward with its body behind it."""
-    from controller.navigation.navigator import body_points
+    from controller.navigation.planning import body_points
 
     img = np.full((8, 60), FREE_V, np.uint8)  # 3 m × 0.4 m
     img[0], img[-1], img[:, -1] = OCC_V, OCC_V, OCC_V
@@ -406,7 +408,7 @@ def test_the_body_is_no_obstacle_ahead_of_the_head(bend):
     was, and a head that came within 0.3 m of its goal and planned again found no path (the
     generated field corridor-102, docs/autonomy.md §8.3). Behind the head it still blocks."""
     from controller.navigation.grid import plan_grid
-    from controller.navigation.navigator import body_points
+    from controller.navigation.planning import body_points
 
     img = np.full((12, 60), FREE_V, np.uint8)  # 3 m × 0.6 m
     img[0], img[-1], img[:, 0], img[:, -1] = OCC_V, OCC_V, OCC_V, OCC_V
@@ -556,7 +558,7 @@ def test_a_straight_body_leaves_nothing_ahead_of_the_head(yaw):
     point's cell; the specks left at its rim, inflated by r, closed pipe-103's 0.3 m pipe in
     front of the head (no path)."""
     from controller.navigation.grid import OCCUPIED, plan_grid
-    from controller.navigation.navigator import body_points
+    from controller.navigation.planning import body_points
 
     res = 0.025
     img = np.full((80, 80), FREE_V, np.uint8)
