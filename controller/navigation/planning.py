@@ -40,19 +40,16 @@ def plan_job(kind: str, m: MapInput, start: np.ndarray, goal: np.ndarray | None,
     own body); ``low`` (L, 2) obstacle points the map does not hold (:mod:`.low_layer`), and
     of those ``low_hard`` (H, 2), seen from so near that they lie where their obstacle is.
 
-    With low points, two tries (docs/autonomy.md §1.8). First the plan keeps to what the
-    sensors have seen: every point of ``low`` is an obstacle like an occupied map cell (each
-    says an obstacle lies within its spread of it), and a goal plan crosses no unknown cell
-    (the layer is evidence of obstacles the laser misses, glass or low ones, so the unknown
-    may hide more). When that leaves no path, only ``low_hard`` are obstacles, the other
-    points are costly cells (``low_cost``: a far point may lie in free space, a cone's point
-    is on its axis) and unknown cells count as configured. A plain function of its
-    arguments, so that it can run in a worker process."""
+    With low points, two tries (docs/autonomy.md §1.8): first every point of ``low`` is an
+    obstacle, like an occupied map cell (each says an obstacle lies within its spread of it);
+    when that leaves no path, only ``low_hard`` are, and the other points are costly cells
+    (``low_cost``): a far point may lie in free space (a cone's point is on its axis), and a
+    passage the far points close may be open. A plain function of its arguments, so that it
+    can run in a worker process."""
     if low is None or not len(low):
         return _plan_stamped(kind, m, start, goal, tolerance, radius, p, exclude, body,
                              body_radius, snap, None, None)
-    seen = p.updated(unknown="occupied") if kind == "goal" else p
-    first = _plan_stamped(kind, m, start, goal, tolerance, radius, seen, exclude, body,
+    first = _plan_stamped(kind, m, start, goal, tolerance, radius, p, exclude, body,
                           body_radius, snap, None, low)
     if first.ok:
         return first

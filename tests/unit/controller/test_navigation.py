@@ -736,36 +736,3 @@ def test_the_check_keeps_the_low_points_read_from_near():
     clr = arc_clearance(w, (nav.report.check.v_t, nav.report.check.v_r), ahead)
     assert clr >= p.check_margin - 1e-9
 
-
-def test_with_low_points_the_first_try_keeps_to_seen_cells():
-    """The low layer is evidence of obstacles the laser misses (glass, low boxes): with points
-    in it, the plan goes the longer way through seen cells rather than the shorter one through
-    the unknown, and through the unknown only when no seen way is left. pipe-100's plan, with
-    every low point an obstacle, went out through a stretch of glass wall no sensor had read
-    into the unknown beyond, and the head stopped at the glass."""
-    img = np.full((40, 120), FREE_V, np.uint8)
-    img[:2], img[-2:] = OCC_V, OCC_V
-    img[2:26, 50:70] = UNKNOWN_VALUE  # unseen across the low part of the corridor
-    p = NavParams(plan_resolution=RES)
-    nav = Navigator(L, HW, p)
-    start, goal = np.array([0.5, 0.5]), np.array([5.5, 0.5])
-    far_away = np.array([[5.5, 1.7]])  # one low point, nowhere near either way
-
-    def unknown_crossed(path, im):
-        pts = densify(path)
-        rc = np.floor(pts / RES).astype(int)[:, ::-1]
-        return bool(np.any(im[rc[:, 0], rc[:, 1]] == UNKNOWN_VALUE))
-
-    m = MapInput(img, np.zeros(2), RES, 1)
-    blind = plan_job("goal", m, start, goal, 0.1, nav.radius, p)
-    assert blind.ok and unknown_crossed(blind.path, img)  # no low points: unknown as configured
-    seen = plan_job("goal", m, start, goal, 0.1, nav.radius, p, low=far_away,
-                    low_hard=np.zeros((0, 2)))
-    assert seen.ok and not unknown_crossed(seen.path, img)
-    assert seen.length > blind.length + 0.5
-    closed = img.copy()
-    closed[2:38, 50:70] = UNKNOWN_VALUE  # no seen way left
-    m2 = MapInput(closed, np.zeros(2), RES, 2)
-    through = plan_job("goal", m2, start, goal, 0.1, nav.radius, p, low=far_away,
-                       low_hard=np.zeros((0, 2)))
-    assert through.ok and unknown_crossed(through.path, closed)
