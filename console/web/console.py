@@ -4,6 +4,7 @@ checked for anything that changes the robot)."""
 
 from __future__ import annotations
 
+import asyncio
 import time
 from pathlib import Path
 from typing import Annotated, Any
@@ -63,18 +64,24 @@ class Console:
         self._state_cache = (now, payload)
         return payload
 
-    def post(self, action: Action) -> dict[str, Any]:
-        """Hand an action to the loop; a refusal (bad value, not possible here) is a 422."""
+    async def post(self, action: Action) -> dict[str, Any]:
+        """Hand an action to the loop; a refusal (bad value, not possible here) is a 422. The
+        loop process answers over a pipe: the wait is in a thread, never on the event loop
+        that receives the heartbeats (docs/design.md §10.1)."""
         try:
-            self.loop.post(action)
+            await asyncio.to_thread(self.loop.post, action)
         except ValueError as exc:  # ActionRefused, ConfigError: the reason goes back
             raise HTTPException(status_code=422, detail=str(exc)) from None
         except ConnectionError:  # the loop process stopped (shutting down, or it died)
             raise HTTPException(status_code=503, detail="control loop not running") from None
         return {"ok": True, "action": action.model_dump(mode="json")}
 
-    def map_message(self) -> dict[str, Any] | None:
-        """The latest map as /snake/map sends it (PNG encoded once per map version)."""
+    async def map_message(self) -> dict[str, Any] | None:
+        """The latest map as /snake/map sends it (PNG encoded once per map version); the loop
+        round trip and the encoding in a thread, as for :meth:`post`."""
+        return await asyncio.to_thread(self._map_message)
+
+    def _map_message(self) -> dict[str, Any] | None:
         snap = self.loop.snapshot()
         grid = None if snap is None else snap.scene.map
         if grid is None or grid.image is None:

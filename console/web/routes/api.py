@@ -142,7 +142,7 @@ async def api_estop_clear(c: WriterDep):
 
 @router.post("/reset")
 async def api_reset(c: WriterDep):
-    out = await asyncio.to_thread(c.post, ResetAction())
+    out = await c.post(ResetAction())
     if c.scene is not None:
         c.scene.clear_trails()
     return out
@@ -150,24 +150,24 @@ async def api_reset(c: WriterDep):
 
 @router.post("/case")
 async def api_case(body: CaseBody, c: WriterDep):
-    return await asyncio.to_thread(c.post, CaseAction(case=body.case))
+    return await c.post(CaseAction(case=body.case))
 
 
 @router.post("/mode_set")
 async def api_mode_set(body: ModeSetBody, c: WriterDep):
-    return await asyncio.to_thread(c.post, ModeSetAction(value=body.value))
+    return await c.post(ModeSetAction(value=body.value))
 
 
 @router.post("/params")
 async def api_params(body: ParamsBody, c: WriterDep):
     """New controller parameters; each value is checked against its range (422 names it)."""
-    return await asyncio.to_thread(c.post, ParamsAction(values=body.values))
+    return await c.post(ParamsAction(values=body.values))
 
 
 @router.post("/replay")
 async def api_replay(body: ReplayBody, c: WriterDep):
     """Play, pause, seek (t, s) or set the speed of a replayed recording."""
-    return await asyncio.to_thread(c.post, ReplayAction(action=body.action, t=body.t, speed=body.speed))
+    return await c.post(ReplayAction(action=body.action, t=body.t, speed=body.speed))
 
 
 @router.post("/record/start")
@@ -177,12 +177,12 @@ async def api_record_start(c: WriterDep, body: RecordStartBody | None = None):
         if not RECORDING_NAME.match(body.name):
             raise HTTPException(status_code=422, detail="name must be a plain file name ending in .mcap")
         path = str(c.recordings_dir() / body.name)
-    return await asyncio.to_thread(c.post, RecordStartAction(path=path))
+    return await c.post(RecordStartAction(path=path))
 
 
 @router.post("/record/stop")
 async def api_record_stop(c: WriterDep):
-    return await asyncio.to_thread(c.post, RecordStopAction())
+    return await c.post(RecordStopAction())
 
 
 @router.get("/recordings")

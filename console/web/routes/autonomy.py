@@ -8,8 +8,6 @@ of the teleop heartbeat, docs/design.md §10.4), so setting a goal moves nothing
 
 from __future__ import annotations
 
-import asyncio
-
 from fastapi import APIRouter, HTTPException, Request
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, ConfigDict
@@ -31,18 +29,18 @@ class GoalBody(BaseModel):
 @router.post("/goal")
 async def api_goal(body: GoalBody, c: WriterDep):
     """A goal (x, y) in the map frame (m) for the head's planner."""
-    return await asyncio.to_thread(c.post, GoalAction(x=body.x, y=body.y))
+    return await c.post(GoalAction(x=body.x, y=body.y))
 
 
 @router.post("/explore")
 async def api_explore(c: WriterDep):
     """Explore until no frontier is reachable."""
-    return await asyncio.to_thread(c.post, ExploreAction())
+    return await c.post(ExploreAction())
 
 
 @router.post("/autonomy/stop")
 async def api_autonomy_stop(c: WriterDep):
-    return await asyncio.to_thread(c.post, AutonomyStopAction())
+    return await c.post(AutonomyStopAction())
 
 
 @router.get("/map")
@@ -51,8 +49,7 @@ async def api_map(request: Request, c: ConsoleDep):
     version); 404 while there is none."""
     if not origin_ok(request):
         raise HTTPException(status_code=403, detail="cross-origin request refused")
-    # a loop round trip and a PNG encoding: off the heartbeats' event loop
-    msg = await asyncio.to_thread(c.map_message)
+    msg = await c.map_message()
     if msg is None:
         raise HTTPException(status_code=404, detail="no map yet")
     return JSONResponse(msg, headers={"cache-control": "no-store"})
