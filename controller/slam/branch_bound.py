@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .correlative import SearchResult, pick_separated, window_lookups
+from .correlative import SearchPrior, SearchResult, pick_separated, window_lookups
 from .grid import GridLevel
 
 
@@ -58,12 +58,26 @@ class _Scorer:
     """Sums of one grid over the end points of (heading, dx, dy) nodes: one flat gather per
     chunk of nodes. Measured per node of 120 points: int32 indices and ``np.take`` 1.6× faster
     than int64 fancy indexing; chunks of 256 nodes (120 kB temporaries) 5× faster than of 4096
-    (2 MB temporaries, freshly mapped memory each time: page faults)."""
+    (2 MB temporaries, freshly mapped memory each time: page faults).
 
-    def __init__(self, grids: list[np.ndarray], base: np.ndarray, width: int):
+    With a ``prior`` (``correlative.SearchPrior``) a node's value is its bound minus the
+    prior's least penalty over the node's box (its heading's, plus the block's nearest
+    translation's): still a bound of score − penalty over the box, exact at a leaf."""
+
+    def __init__(self, grids: list[np.ndarray], base: np.ndarray, width: int,
+                 prior: SearchPrior | None = None, dtheta: np.ndarray | None = None,
+                 res: float = 1.0):
         self.flat = [g.ravel() for g in grids]
         self.base = base.astype(np.int32)  # (H, P) flat index of each heading's points at (0, 0)
         self.width = width
+        self.prior, self.res = prior, res
+        self.heading_pen = None if prior is None else prior.heading_penalty(dtheta)
+
+    def penalty(self, d: int, h: np.ndarray, dx: np.ndarray, dy: np.ndarray):
+        """The prior's least penalty over nodes of depth ``d`` (0 without a prior)."""
+        if self.prior is None:
+            return 0.0
+        return self.heading_pen[h] + self.prior.block_penalty(dx, dy, 1 << d, self.res)
 
     def __call__(self, d: int, h: np.ndarray, dx: np.ndarray, dy: np.ndarray,
                  chunk: int = 256) -> np.ndarray:
@@ -73,7 +87,7 @@ class _Scorer:
             b = a + chunk
             idx = self.base[h[a:b]] + shift[a:b, None]
             out[a:b] = np.take(self.flat[d], idx).sum(axis=1)
-        return out
+        return out - self.penalty(d, h, dx, dy)
 
 
 def _scored_children(score: _Scorer, h, dx, dy, d: int, n_xy: int, chunk: int = 64):
@@ -94,7 +108,8 @@ def _scored_children(score: _Scorer, h, dx, dy, d: int, n_xy: int, chunk: int = 
         sc[a:b] = np.take(flat, rows[:, None, :] + step).sum(axis=2)
     cx, cy = (dx[:, None] + ox).ravel(), (dy[:, None] + oy).ravel()
     keep = (cx <= n_xy) & (cy <= n_xy)
-    return np.repeat(h, 4)[keep], cx[keep], cy[keep], sc.ravel()[keep]
+    ch, cx, cy = np.repeat(h, 4)[keep], cx[keep], cy[keep]
+    return ch, cx, cy, sc.ravel()[keep] - score.penalty(d - 1, ch, cx, cy)
 
 
 def _children(h, dx, dy, d: int, n_xy: int):
@@ -319,7 +334,8 @@ def branch_and_bound_search(level: GridLevel, pooled: np.ndarray, pose_world: np
                             candidates: int = 4, max_points: int = 200, depth: int = 3,
                             keep: int = 16, min_separation: float = 2.0,
                             best_first: bool = True, max_nodes: int = 0,
-                            batch: int = 1024) -> SearchResult:
+                            batch: int = 1024, prior: SearchPrior | None = None
+                            ) -> SearchResult:
     """The best poses of the window around ``pose_world`` on ``level`` (module docstring).
 
     The arguments up to ``max_points`` and ``min_separation`` are ``correlative_search``'s
@@ -332,6 +348,9 @@ def branch_and_bound_search(level: GridLevel, pooled: np.ndarray, pose_world: np
     max_nodes : best first only: stop after scoring this many nodes (0: no limit); the result
         then says ``complete=False`` and holds the best picks found.
     batch : best first only: open nodes split per round (numpy's batch size).
+    prior : the motion prior subtracted from the score of every pose, and its least value
+        over a node's box from the node's bound (``correlative.SearchPrior``; None: the scan
+        alone). The picks are then the best separated poses by score − penalty, exactly.
     """
     pose_world = np.asarray(pose_world, dtype=float)
     # lookups at offsets −n_xy … n_xy + 2^D − 1: a node's block reaches 2^D − 1 beyond it
@@ -340,7 +359,8 @@ def branch_and_bound_search(level: GridLevel, pooled: np.ndarray, pose_world: np
     if win is None:
         return SearchResult(pose_world[None].copy(), np.zeros(1), 0)
     headings, res, n_xy, sub, base = win
-    score = _Scorer(max_grids(sub, depth), base, sub.shape[1])
+    score = _Scorer(max_grids(sub, depth), base, sub.shape[1], prior,
+                    headings - pose_world[2], res)
     # root nodes: every heading × offsets −n_xy, −n_xy + 2^D, … ≤ n_xy
     offs = np.arange(-n_xy, n_xy + 1, 1 << depth)
     H, X, Y = np.meshgrid(np.arange(len(headings)), offs, offs, indexing="ij")

@@ -71,6 +71,12 @@ class SlamConfig:
         and the gap search weighs its candidates against it (``recovery.gap_score``; 0 = the
         scan alone decides). Defaults: the largest of the fits to the constant-velocity errors
         of the every-scan MIT trajectory over 2, 4 and 8 scans (docs/slam.md, "Gaps").
+    gap_search_prior : the gap search's branch and bound scores each pose by the scan less
+        the extrapolator's prior (``correlative.SearchPrior``: eᵀ Σ⁻¹ e in the search score's
+        units, w = 2 n σ_M² / N; its exact least value over a node's box keeps the bound
+        valid), so its ``gap_candidates`` are the best by scan and prior, not by the scan
+        alone (docs/slam.md, "Gaps", item 8). Needs ``gap_accel_psd`` and
+        ``gap_angular_accel_psd`` > 0.
     refine : after the grid match, refine the pose point-to-line against the end points of
         the last ``refine_scans`` scans in the map frame (``refine.py``; docs/slam.md, "Local
         refinement"); with a motion prior it is part of the refinement's cost, and the
@@ -131,6 +137,8 @@ class SlamConfig:
     gap_accel_psd: float = 0.16
     gap_angular_accel_psd: float = 0.85
     gap_see_through: bool = True
+    gap_search_prior: bool = False
+    gap_gate_candidates: int = 0
     refine: bool = False
     refine_scans: int = 3
     refine_keyframes: bool = False

@@ -53,6 +53,64 @@ class SearchResult:
     complete: bool = True
 
 
+@dataclass(frozen=True)
+class SearchPrior:
+    """The motion prior inside a window search's score (docs/slam.md, "Gaps", item 8).
+
+    A pose's score becomes S − w·Σᵢ eᵢ²/σᵢ², e = pose − window centre (the prediction) per axis
+    x, y (m, map frame) and θ (rad), S the search score (Σ max(M − 0.5, 0) over the thinned
+    points). The penalty is separable per axis, so over a box of poses (a branch-and-bound
+    node: a block of translations at one heading) its minimum is exact: each axis's squared
+    distance from 0 to its interval (0 if the interval holds 0), and S's bound minus that
+    minimum bounds S − penalty over the box (the search stays exact). Cartographer's
+    real-time correlative matcher weighs the distance from the initial guess in the same
+    place, multiplying the score by exp(−(w_t·|t| + w_r·|θ|)²) with fixed weights
+    (``real_time_correlative_scan_matcher_2d.cc``, ``ScoreCandidates``); here the weights are
+    the prior's own.
+
+    inv_var : (1/σ_x², 1/σ_y², 1/σ_θ²) (m⁻², m⁻², rad⁻²): the diagonal of the prior's
+        covariance (the extrapolator's is diagonal, equal in x and y, so the map frame and
+        the guess's frame give the same penalty).
+    weight : w, score units per unit of eᵀ Σ⁻¹ e (``from_covariance``).
+    """
+
+    inv_var: tuple[float, float, float]
+    weight: float
+
+    @classmethod
+    def from_covariance(cls, cov: np.ndarray, scan_sigma: float, n_points: int,
+                        max_points: int) -> SearchPrior:
+        """The prior of covariance ``cov`` (3 × 3; its diagonal) in the search score's units.
+
+        ``recovery.gap_score`` ranks refined poses by −2 log of scan likelihood × prior,
+        Σ(1 − M)²/σ_M² per level + eᵀ Σ⁻¹ e, over all ``n_points`` end points. On the search's
+        pooled gain G = max(M − 0.5, 0) ∈ [0, ½] the chord (1 − M)² ≈ ¼ − G/2 (exact at an
+        unknown cell and at a certain hit), and the search scores n = min(n_points,
+        ``max_points``) thinned points, so −2 log L ≈ const − S·n_points / (2 n σ_M²): in S's
+        units the prior weighs w = 2 n σ_M² / n_points (0.06 for MIT's 361 points, σ_M 0.3)."""
+        n = max(min(n_points, max_points), 1)
+        diag = np.diag(np.asarray(cov, dtype=float))
+        return cls(tuple(float(v) for v in 1.0 / diag),
+                   2.0 * n * scan_sigma ** 2 / max(n_points, 1))
+
+    def heading_penalty(self, dtheta: np.ndarray) -> np.ndarray:
+        """w·Δθ²/σ_θ² for headings ``dtheta`` (rad) from the centre's."""
+        return self.weight * self.inv_var[2] * np.asarray(dtheta, dtype=float) ** 2
+
+    def block_penalty(self, dx: np.ndarray, dy: np.ndarray, span: int, res: float
+                      ) -> np.ndarray:
+        """The least translation penalty over blocks of ``span`` × ``span`` cells starting at
+        offsets (dx, dy) (cells from the centre; cell ``res`` m): w·Σ (nearest offset·res)²/σ²
+        per axis, the offset of the block nearest 0 (0 when the block holds it)."""
+        def nearest(lo):
+            lo = np.asarray(lo, dtype=float)
+            hi = lo + (span - 1)
+            return np.where(lo > 0, lo, np.where(hi < 0, hi, 0.0)) * res
+
+        return self.weight * (self.inv_var[0] * nearest(dx) ** 2
+                              + self.inv_var[1] * nearest(dy) ** 2)
+
+
 def pooled_gain(prob: np.ndarray) -> np.ndarray:
     """max(M − 0.5, 0) of ``prob`` (float32) max-pooled over 3 × 3 cells, zero beyond it."""
     gain = np.maximum(prob - 0.5, 0.0).astype(np.float32)
@@ -91,7 +149,8 @@ def _pooled_crop(level: GridLevel, pooled: np.ndarray | None, y0: int, y1: int, 
 def correlative_search(level: GridLevel, pooled: np.ndarray, pose_world: np.ndarray,
                        points_base: np.ndarray, window_xy: float, window_theta: float,
                        candidates: int = 4, max_points: int = 200,
-                       min_separation: float = 2.0) -> SearchResult:
+                       min_separation: float = 2.0,
+                       prior: SearchPrior | None = None) -> SearchResult:
     """Score every pose of the window around ``pose_world`` (see the module docstring).
 
     Parameters
@@ -107,6 +166,8 @@ def correlative_search(level: GridLevel, pooled: np.ndarray, pose_world: np.ndar
     max_points : points kept (evenly thinned) for scoring.
     min_separation : candidates closer than this (cells, or headings steps) to a better one
         are skipped.
+    prior : the motion prior subtracted from every pose's score (``SearchPrior``; None: the
+        scan alone).
     """
     pose_world = np.asarray(pose_world, dtype=float)
     win = window_lookups(level, pooled, pose_world, points_base, window_xy, window_theta,
@@ -121,6 +182,11 @@ def correlative_search(level: GridLevel, pooled: np.ndarray, pose_world: np.ndar
     scores = np.empty((len(headings), len(shift)), dtype=np.float32)
     for h in range(len(headings)):  # (T, P) gather per heading keeps memory small
         scores[h] = flat[base[h][None, :] + shift[:, None]].sum(axis=1)
+    if prior is not None:
+        ty, tx = np.divmod(np.arange(len(shift)), len(offs))
+        scores -= (prior.heading_penalty(headings - pose_world[2])[:, None]
+                   + prior.block_penalty(offs[tx], offs[ty], 1, res)[None, :]
+                   ).astype(np.float32)
     order = np.argsort(scores, axis=None)[::-1]
     n_off = len(offs)
     nodes = ((h, *divmod(t, n_off)) for h, t in (divmod(int(k), len(shift)) for k in order))

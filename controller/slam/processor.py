@@ -381,7 +381,9 @@ class SlamProcessor:
                                   cfg.recovery_points,
                                   cfg.coarse_steps, cfg.fine_steps, cfg.fit_min,
                                   branch_and_bound=gap, best_first=cfg.gap_best_first,
-                                  max_nodes=cfg.gap_max_nodes)
+                                  max_nodes=cfg.gap_max_nodes,
+                                  search_prior=cfg.gap_search_prior,
+                                  gate_candidates=cfg.gap_gate_candidates)
         t0 = time.process_time()
         out = search(self.map, guess, points_base, window_xy, window_theta, plain, settings,
                      **kw)

@@ -27,13 +27,13 @@ Poses are (x m, y m, θ rad) of the base in the map frame; end points (N, 2) in 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ..kinematics import wrap_angle
 from .branch_bound import branch_and_bound_search
-from .correlative import correlative_search
+from .correlative import SearchPrior, correlative_search
 from .grid import GridLevel, MultiResolutionMap
 from .interp import interpolate
 from .matcher import MatchResult, coarse_to_fine, decision_cost, scan_cost
@@ -59,7 +59,9 @@ class SearchSettings:
     (recovery_points), the Gauss–Newton steps and ``fit_min`` as there; ``branch_and_bound``
     searches with ``branch_bound.py`` (the same candidates, fewer poses scored) instead of the
     exhaustive ``correlative.py``: best first (``best_first``, else the breadth-first search it
-    replaced), cut after ``max_nodes`` nodes scored (0: never)."""
+    replaced), cut after ``max_nodes`` nodes scored (0: never); ``search_prior``: the gap
+    search's window search scores score − the motion prior (``correlative.SearchPrior``), so
+    its candidates are the best by scan and prior together, not by the scan alone."""
 
     level: int = -1
     candidates: int = 4
@@ -70,6 +72,8 @@ class SearchSettings:
     branch_and_bound: bool = False
     best_first: bool = True
     max_nodes: int = 0
+    search_prior: bool = False
+    gate_candidates: int = 0
 
 
 @dataclass(frozen=True)
@@ -84,15 +88,17 @@ class SearchOutcome:
 
 def _candidates(grid_map: MultiResolutionMap, centre: np.ndarray,
                 points_base: np.ndarray, window_xy: float, window_theta: float,
-                s: SearchSettings) -> tuple[list, bool]:
-    """Correlative search around ``centre``, each candidate refined coarse to fine without a
-    prior: ([(pose, H, score, steps, finest-level cost), θ unwrapped], the search complete)."""
+                s: SearchSettings, prior: SearchPrior | None = None) -> tuple[list, bool]:
+    """Correlative search around ``centre`` (its score less ``prior``'s penalty, if given),
+    each candidate refined coarse to fine without a prior: ([(pose, H, score, steps,
+    finest-level cost), θ unwrapped], the search complete)."""
     k = s.level % len(grid_map.levels)
     level = grid_map.levels[k]
     if s.branch_and_bound:
         found = branch_and_bound_search(level, None, centre, points_base, window_xy,
                                         window_theta, s.candidates, s.points,
-                                        best_first=s.best_first, max_nodes=s.max_nodes)
+                                        best_first=s.best_first, max_nodes=s.max_nodes,
+                                        prior=prior)
     else:
         found = correlative_search(level, None, centre, points_base, window_xy, window_theta,
                                    s.candidates, s.points)
@@ -107,7 +113,8 @@ def gap_search(grid_map: MultiResolutionMap, centre: np.ndarray,
                ) -> SearchOutcome:
     """Search the extrapolator's window around ``centre``; the refined candidate with the
     lowest ``gap_score`` replaces ``plain`` if it is lower than the plain match's.
-    ``prior_cov`` is the prediction's covariance (m², rad²; None: the scan alone decides).
+    ``prior_cov`` is the prediction's covariance (m², rad²; None: the scan alone decides);
+    with ``s.search_prior`` it weighs the window search's score too (``SearchPrior``).
     """
     def score(pose: np.ndarray) -> float:
         return gap_score(grid_map, pose, points_base, centre, prior_cov, scan_sigma,
@@ -115,7 +122,19 @@ def gap_search(grid_map: MultiResolutionMap, centre: np.ndarray,
 
     best, best_cost = plain, score(plain.pose_world)
     replaced = False
-    found, complete = _candidates(grid_map, centre, points_base, window_xy, window_theta, s)
+    prior = None
+    if s.search_prior and prior_cov is not None:
+        prior = SearchPrior.from_covariance(prior_cov, scan_sigma, len(points_base), s.points)
+    n_gate = min(s.gate_candidates, s.candidates) if prior_cov is not None else 0
+    found, complete = _candidates(grid_map, centre, points_base, window_xy, window_theta,
+                                  replace(s, candidates=s.candidates - n_gate), prior)
+    if n_gate:  # the prior's 2σ box (each axis's 95 % interval), the scan alone inside it
+        sd = np.sqrt(np.diag(prior_cov))
+        more, done = _candidates(grid_map, centre, points_base,
+                                 min(window_xy, 2.0 * float(max(sd[0], sd[1]))),
+                                 min(window_theta, 2.0 * float(sd[2])),
+                                 replace(s, candidates=n_gate), prior)
+        found, complete = found + more, complete and done
     for pose, H, sc, steps, _ in found:
         cost = score(pose)
         if cost < best_cost:

@@ -10,8 +10,14 @@ from test_slam_unit import room_scan
 
 from controller.slam import LaserScan, SlamConfig, SlamProcessor, compose, relative
 from controller.slam.branch_bound import branch_and_bound_search, max_grids
-from controller.slam.correlative import PooledLevel, correlative_search, window_lookups
+from controller.slam.correlative import (
+    PooledLevel,
+    SearchPrior,
+    correlative_search,
+    window_lookups,
+)
 from controller.slam.extrapolator import PoseExtrapolator
+from controller.slam.grid import GridLevel
 from controller.slam.se2 import motion_twist, twist_motion, velocity_delta
 
 PERIOD = 0.1  # s
@@ -205,3 +211,65 @@ def test_no_gap_search_at_the_dense_rate_or_with_a_motion_prior():
     p.update(LaserScan(scan.ranges, scan.angles, scan.range_max, 20.0),
              delta_base=np.array([0.05, 0.0, 0.0]))
     assert p.n_gap_searches == 0
+
+
+def _look_alike_map():
+    """A level holding one point pattern twice: weakly (M = 0.75) at the true pose, 0.1 m and
+    3° from the guess, and strongly (M = 0.95) at a look-alike 1.5 m away and turned 149°."""
+    rng = np.random.default_rng(7)
+    r, a = rng.uniform(0.3, 1.0, 100), rng.uniform(-np.pi, np.pi, 100)
+    pts = np.column_stack((r * np.cos(a), r * np.sin(a)))
+    level = GridLevel(0.05, 128, origin_world=(-3.2, -3.2))
+    guess = np.array([0.0, 0.0, 0.2])
+    truth = compose(guess, np.array([0.1, -0.05, 0.05]))
+    twin = compose(guess, np.array([-1.4, 0.6, 2.6]))
+    for pose, m in ((truth, 0.75), (twin, 0.95)):
+        c, s = np.cos(pose[2]), np.sin(pose[2])
+        w = np.column_stack((c * pts[:, 0] - s * pts[:, 1] + pose[0],
+                             s * pts[:, 0] + c * pts[:, 1] + pose[1]))
+        ij = np.floor(level.world_to_cell(w) + 0.5).astype(int)
+        level.prob[ij[:, 1], ij[:, 0]] = np.maximum(level.prob[ij[:, 1], ij[:, 0]], m)
+    return level, pts, guess, truth, twin
+
+
+def test_the_prior_in_the_search_score_lifts_the_true_pose_over_a_far_look_alike():
+    level, pts, guess, truth, twin = _look_alike_map()
+    # σ 0.15 m, 0.3 rad: the look-alike costs (1.52/0.15)² + (2.6/0.3)² ≈ 178 (× w = 0.18:
+    # 32 score units) against its 20 units' advantage on the scan (100 points × 0.2)
+    prior = SearchPrior.from_covariance(np.diag([0.15 ** 2, 0.15 ** 2, 0.3 ** 2]), 0.3,
+                                        len(pts), 200)
+    assert prior.weight == pytest.approx(2 * 100 * 0.3 ** 2 / 100)
+    alone = branch_and_bound_search(level, None, guess, pts, 2.0, np.pi, candidates=8)
+    both = branch_and_bound_search(level, None, guess, pts, 2.0, np.pi, candidates=8,
+                                   prior=prior)
+
+    def dist(poses, to):
+        return np.hypot(poses[:, 0] - to[0], poses[:, 1] - to[1])
+
+    # the scan alone: all 8 candidates crowd round the look-alike, the truth is not among them
+    assert np.all(dist(alone.poses_world, twin) < 0.25)
+    assert np.all(dist(alone.poses_world, truth) > 1.0)
+    # with the prior the truth comes first (within a cell and two heading steps)
+    best = both.poses_world[0]
+    assert dist(both.poses_world[:1], truth)[0] < 0.05
+    assert abs(relative(truth, best)[2]) < 0.1
+    # the search stays exact: the same picks as scoring every pose of the window
+    ex = correlative_search(level, None, guess, pts, 2.0, np.pi, candidates=8, prior=prior)
+    assert both.complete and both.evaluated < ex.evaluated / 10
+    assert np.array_equal(both.poses_world, ex.poses_world)
+    assert both.scores == pytest.approx(ex.scores, abs=1e-4)
+
+
+def test_the_prior_bound_over_a_block_is_its_least_value():
+    prior = SearchPrior((2.0, 3.0, 5.0), 0.5)
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        dx, dy, span = int(rng.integers(-12, 12)), int(rng.integers(-12, 12)), 1 << int(
+            rng.integers(0, 4))
+        xs, ys = np.meshgrid(np.arange(dx, dx + span), np.arange(dy, dy + span))
+        brute = prior.block_penalty(xs.ravel(), ys.ravel(), 1, 0.1).min()
+        assert prior.block_penalty(np.array([dx]), np.array([dy]), span, 0.1)[0] == \
+            pytest.approx(brute)
+    assert prior.block_penalty(np.array([3]), np.array([-1]), 1, 0.1)[0] == pytest.approx(
+        0.5 * (2.0 * 0.3 ** 2 + 3.0 * 0.1 ** 2))
+    assert prior.heading_penalty(np.array([0.2]))[0] == pytest.approx(0.5 * 5.0 * 0.04)
