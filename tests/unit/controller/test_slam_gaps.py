@@ -17,7 +17,9 @@ from controller.slam.correlative import (
     window_lookups,
 )
 from controller.slam.extrapolator import PoseExtrapolator
-from controller.slam.grid import GridLevel
+from controller.slam.grid import GridLevel, MultiResolutionMap
+from controller.slam.matcher import MatchResult
+from controller.slam.recovery import SearchSettings, gap_search
 from controller.slam.se2 import motion_twist, twist_motion, velocity_delta
 
 PERIOD = 0.1  # s
@@ -213,23 +215,30 @@ def test_no_gap_search_at_the_dense_rate_or_with_a_motion_prior():
     assert p.n_gap_searches == 0
 
 
+def _paint(level, pattern, pose, m: float) -> None:
+    """Cells under the base-frame points ``pattern`` seen from ``pose`` set to (at least) M."""
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    w = np.column_stack((c * pattern[:, 0] - s * pattern[:, 1] + pose[0],
+                         s * pattern[:, 0] + c * pattern[:, 1] + pose[1]))
+    ij = np.floor(level.world_to_cell(w) + 0.5).astype(int)
+    level.prob[ij[:, 1], ij[:, 0]] = np.maximum(level.prob[ij[:, 1], ij[:, 0]], m)
+
+
+GUESS = np.array([0.0, 0.0, 0.2])
+TRUTH = compose(GUESS, np.array([0.1, -0.05, 0.05]))    # 0.11 m, 3° from the guess
+TWIN = compose(GUESS, np.array([-1.4, 0.6, 2.6]))       # 1.5 m away, turned 149°
+
+
 def _look_alike_map():
-    """A level holding one point pattern twice: weakly (M = 0.75) at the true pose, 0.1 m and
-    3° from the guess, and strongly (M = 0.95) at a look-alike 1.5 m away and turned 149°."""
+    """A level holding one point pattern twice: weakly (M = 0.75) at the true pose and
+    strongly (M = 0.95) at the look-alike."""
     rng = np.random.default_rng(7)
     r, a = rng.uniform(0.3, 1.0, 100), rng.uniform(-np.pi, np.pi, 100)
     pts = np.column_stack((r * np.cos(a), r * np.sin(a)))
     level = GridLevel(0.05, 128, origin_world=(-3.2, -3.2))
-    guess = np.array([0.0, 0.0, 0.2])
-    truth = compose(guess, np.array([0.1, -0.05, 0.05]))
-    twin = compose(guess, np.array([-1.4, 0.6, 2.6]))
-    for pose, m in ((truth, 0.75), (twin, 0.95)):
-        c, s = np.cos(pose[2]), np.sin(pose[2])
-        w = np.column_stack((c * pts[:, 0] - s * pts[:, 1] + pose[0],
-                             s * pts[:, 0] + c * pts[:, 1] + pose[1]))
-        ij = np.floor(level.world_to_cell(w) + 0.5).astype(int)
-        level.prob[ij[:, 1], ij[:, 0]] = np.maximum(level.prob[ij[:, 1], ij[:, 0]], m)
-    return level, pts, guess, truth, twin
+    for pose, m in ((TRUTH, 0.75), (TWIN, 0.95)):
+        _paint(level, pts, pose, m)
+    return level, pts, GUESS, TRUTH, TWIN
 
 
 def test_the_prior_in_the_search_score_lifts_the_true_pose_over_a_far_look_alike():
@@ -273,3 +282,35 @@ def test_the_prior_bound_over_a_block_is_its_least_value():
     assert prior.block_penalty(np.array([3]), np.array([-1]), 1, 0.1)[0] == pytest.approx(
         0.5 * (2.0 * 0.3 ** 2 + 3.0 * 0.1 ** 2))
     assert prior.heading_penalty(np.array([0.2]))[0] == pytest.approx(0.5 * 5.0 * 0.04)
+
+
+def test_candidates_from_the_priors_box_find_the_truth_a_far_look_alike_hides():
+    """``gap_gate_candidates``: part of the candidates come from the prior's 2σ box. A wall
+    pattern (a hexagon within 0.6 m) mapped weakly at the truth and strongly at a look-alike
+    outside the box: the window's 8 best poses all crowd round the look-alike, which the prior
+    then rejects, and the plain match (left at the guess) stays 0.11 m off; 4 candidates from
+    the box refine onto the truth."""
+    rng = np.random.default_rng(7)
+    ang, rad = np.sort(rng.uniform(-np.pi, np.pi, 6)), rng.uniform(0.35, 0.6, 6)
+    v = np.column_stack((rad * np.cos(ang), rad * np.sin(ang)))
+
+    def edges(n):
+        f = np.linspace(0, 1, n, endpoint=False)[:, None]
+        return np.vstack([v[j] + f * (v[(j + 1) % 6] - v[j]) for j in range(6)])
+
+    grid_map = MultiResolutionMap(0.05, 128, 3)
+    for level in grid_map.levels:
+        for pose, m in ((TRUTH, 0.75), (TWIN, 0.95)):
+            _paint(level, edges(200), pose, m)
+    pts = edges(20)
+    cov = np.diag([0.15 ** 2, 0.15 ** 2, 0.3 ** 2])      # the box: ±0.3 m, ±0.6 rad
+    plain = MatchResult(GUESS.copy(), np.eye(3), 0.5, 0)
+    out = {}
+    for gate in (0, 4):
+        s = SearchSettings(level=1, candidates=8, points=200, branch_and_bound=True,
+                           gate_candidates=gate)
+        out[gate] = gap_search(grid_map, GUESS, pts, 2.0, np.pi, plain, s, prior_cov=cov)
+    assert not out[0].replaced          # the 8 candidates crowd the look-alike: none kept
+    assert out[4].replaced
+    err = relative(TRUTH, out[4].match.pose_world)
+    assert np.hypot(*err[:2]) < 0.02 and abs(err[2]) < 0.03

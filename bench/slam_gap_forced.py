@@ -1,0 +1,106 @@
+"""The gap search's decisions one by one, each on a map that is right (docs/slam.md, "The
+prior inside the search").
+
+A run over a thinned log is decided by its first wrong match: after it the map is bent and
+the rest of the run follows it, so the relation error of one run jumps by metres on small
+changes (every 8th MIT scan: 0.5–4.7 m over the five thinnings). This counts the decisions
+instead. A *forced* processor follows a dense reference trajectory: at each kept scan its
+match starts from its last pose moved by the reference's step (a pose hint), so its map and
+its extrapolator stay right. Before that, a copy of it matches the same scan without the
+hint, as the CLI would (constant-velocity guess, gap search, recovery); that match is
+*wrong* when it is more than 0.3 m or 0.15 rad (≈ the coarse level's cell and a heading step
+of 9°) from the forced processor's match of the same scan. A wrong match is a *candidate*
+miss when the forced pose scores better than it by the gap search's own rule
+(``recovery.gap_score`` on the map before the scan: the search did not offer it), else a
+*decision* miss (the rule itself prefers the wrong pose). Printed: the searches, the wrong
+ones and their scans, the misses of each kind, and the CPU time of a gap search (median /
+max, ms).
+
+    snake-console slam ../shared/data/slam/mit-csail.clf --out traj.txt
+    python -m bench.slam_gap_forced ../shared/data/slam/mit-csail.clf traj.txt --every 8 \\
+        --start 0 --set gap_gate_candidates=4
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import sys
+from dataclasses import replace
+
+import numpy as np
+
+from console.commands.settings import parse_settings
+from console.commands.slam import FORMAT_DEFAULTS
+from controller.slam import SlamConfig, SlamProcessor, compose, relative
+from controller.slam.logs import read_carmen
+from controller.slam.matcher import coarse_to_fine
+from controller.slam.recovery import gap_score
+
+WRONG_XY = 0.3     # m
+WRONG_THETA = 0.15  # rad
+
+
+def forced_decisions(records, reference: np.ndarray, config: SlamConfig, every: int,
+                     start: int = 0) -> dict:
+    """Count the wrong unforced matches over ``records[start::every]`` (module docstring);
+    ``reference`` (N, 3) the dense trajectory's poses (x m, y m, θ rad), one per record."""
+    if len(reference) != len(records):
+        raise ValueError(f"reference has {len(reference)} poses for {len(records)} scans")
+    forced = SlamProcessor(config)
+    wrong, searches, cpu, candidate_miss = [], 0, [], []
+    for i in range(start, len(records), every):
+        free = None
+        hint = forced.pose_world if i == start else compose(
+            forced.pose_world, relative(reference[i - every], reference[i]))
+        if forced.extrapolator.ready:
+            free = copy.deepcopy(forced)
+            res = free.update(records[i].scan)
+            if free.n_gap_searches:  # both poses by the gap search's rule, map before the scan
+                pts, _ = forced.scan_points_base(records[i].scan)
+                pred = forced.extrapolator.predict(records[i].scan.timestamp)
+                rays = forced._laser[:2] if config.gap_see_through else None
+
+                def score(pose, pts=pts, pred=pred, rays=rays):
+                    return gap_score(forced.map, pose, pts, pred.pose_world, pred.covariance,
+                                     config.scan_sigma, rays, config.recovery_points)
+
+                right = coarse_to_fine(forced.map, hint, pts, config.coarse_steps,
+                                       config.fine_steps)[0]
+                rule_prefers_wrong = score(right) >= score(res.pose_world)
+        truth = forced.update(records[i].scan, pose_hint=hint).pose_world
+        if free is not None and free.n_gap_searches:
+            searches += 1
+            cpu.append(free.gap_seconds[-1])
+            e = relative(truth, res.pose_world)
+            if np.hypot(e[0], e[1]) > WRONG_XY or abs(e[2]) > WRONG_THETA:
+                wrong.append(i)
+                if not rule_prefers_wrong:
+                    candidate_miss.append(i)
+    ms = 1e3 * np.asarray(cpu) if cpu else np.zeros(1)
+    return {"searches": searches, "wrong": len(wrong), "wrong_scans": wrong,
+            "candidate_misses": candidate_miss,
+            "gap_cpu_median_ms": round(float(np.median(ms)), 1),
+            "gap_cpu_max_ms": round(float(ms.max()), 1)}
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="python -m bench.slam_gap_forced",
+                                     description=__doc__.splitlines()[0])
+    parser.add_argument("log", help="CARMEN .clf log")
+    parser.add_argument("reference", help="dense trajectory of that log: lines 't x y theta'")
+    parser.add_argument("--every", type=int, default=8)
+    parser.add_argument("--start", type=int, default=0)
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    args = parser.parse_args(argv)
+    config = replace(SlamConfig(**FORMAT_DEFAULTS["carmen"]),
+                     **parse_settings(args.set, SlamConfig(), "--set", "slam_gap_forced"))
+    reference = np.loadtxt(args.reference, ndmin=2)[:, 1:4]
+    out = forced_decisions(read_carmen(args.log), reference, config, args.every, args.start)
+    print(json.dumps({"every": args.every, "start": args.start, "set": args.set, **out}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
