@@ -77,6 +77,10 @@ class SlamConfig:
         valid), so its ``gap_candidates`` are the best by scan and prior, not by the scan
         alone (docs/slam.md, "Gaps", item 8). Needs ``gap_accel_psd`` and
         ``gap_angular_accel_psd`` > 0.
+    gap_gate_candidates : of the ``gap_candidates``, this many come from a second search over
+        the prior's 2σ box (±2σ_xy, ±2σ_θ within the window: each axis's 95 % interval), the
+        rest from the whole window, so a look-alike outside the box cannot take them all
+        (0 = off; needs the prior; docs/slam.md, "Gaps", item 9).
     refine : after the grid match, refine the pose point-to-line against the end points of
         the last ``refine_scans`` scans in the map frame (``refine.py``; docs/slam.md, "Local
         refinement"); with a motion prior it is part of the refinement's cost, and the

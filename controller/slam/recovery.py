@@ -61,7 +61,8 @@ class SearchSettings:
     exhaustive ``correlative.py``: best first (``best_first``, else the breadth-first search it
     replaced), cut after ``max_nodes`` nodes scored (0: never); ``search_prior``: the gap
     search's window search scores score − the motion prior (``correlative.SearchPrior``), so
-    its candidates are the best by scan and prior together, not by the scan alone."""
+    its candidates are the best by scan and prior together, not by the scan alone;
+    ``gate_candidates`` of the ``candidates`` come from the prior's 2σ box (``gap_search``)."""
 
     level: int = -1
     candidates: int = 4
@@ -114,7 +115,10 @@ def gap_search(grid_map: MultiResolutionMap, centre: np.ndarray,
     """Search the extrapolator's window around ``centre``; the refined candidate with the
     lowest ``gap_score`` replaces ``plain`` if it is lower than the plain match's.
     ``prior_cov`` is the prediction's covariance (m², rad²; None: the scan alone decides);
-    with ``s.search_prior`` it weighs the window search's score too (``SearchPrior``).
+    with ``s.search_prior`` it weighs the window search's score too (``SearchPrior``), and
+    with ``s.gate_candidates`` = G, G of the candidates come from a second search over the
+    prior's 2σ box (±2σ per axis, within the window), the other ``s.candidates`` − G from the
+    whole window.
     """
     def score(pose: np.ndarray) -> float:
         return gap_score(grid_map, pose, points_base, centre, prior_cov, scan_sigma,
