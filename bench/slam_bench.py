@@ -28,8 +28,9 @@ every pose of the same window scored, and how often both found the same best pos
 ``slam_gap_bb_baseline_ms`` the breadth-first branch and bound before issue 12's stop 22, same
 windows. ``slam_gap_use_median_ms`` / ``_max_ms``: one whole gap search (window search and
 refinements) per use on MIT every 8th scan (best first), beside ``slam_gap_use_budget_*`` (cut
-at 40 000 nodes) and ``slam_gap_use_baseline_*`` (the breadth-first search), interleaved in the
-same run; ``slam_gap_use_same_poses``: the last pose equal to the baseline's.
+at 40 000 nodes), ``slam_gap_use_baseline_*`` (the breadth-first search) and the options of
+issue 12's stop 23 (``slam_gap_use_prior_*``, ``slam_gap_use_gate_*``), interleaved in the same
+run; ``slam_gap_use_same_poses``: the last pose equal to the baseline's.
 
 The point-to-line refinement (docs/slam.md, "Local refinement"): ``slam_refine_update_cpu_ms``,
 one update on MIT CSAIL every scan with it, beside ``slam_refine_baseline_cpu_ms``, the CLI's
@@ -435,11 +436,16 @@ def bench_gap_use(n_scans: int, every: int = 8) -> dict:
     the best-first branch and bound (``slam_gap_use_*``, the default), the same cut at 40 000
     nodes (``slam_gap_use_budget_*``, ``gap_max_nodes``; ``slam_gap_use_cut`` searches cut)
     and the breadth-first search it replaced (``slam_gap_use_baseline_*``,
-    ``gap_best_first=False``). Three processors stepped scan by scan in turn (the order
-    rotating), so all see the machine's same moments."""
+    ``gap_best_first=False``), and the options of issue 12's stop 23, off by default: the
+    prior inside the search (``slam_gap_use_prior_*``, ``gap_search_prior``) and 4 of the 8
+    candidates from the prior's 2σ box (``slam_gap_use_gate_*``, ``gap_gate_candidates=4``).
+    The processors stepped scan by scan in turn (the order rotating), so all see the
+    machine's same moments."""
     mit = _mit()
     variants = (("slam_gap_use", {}), ("slam_gap_use_budget", {"gap_max_nodes": 40000}),
-                ("slam_gap_use_baseline", {"gap_best_first": False}))
+                ("slam_gap_use_baseline", {"gap_best_first": False}),
+                ("slam_gap_use_prior", {"gap_search_prior": True}),
+                ("slam_gap_use_gate", {"gap_gate_candidates": 4}))
     if mit is None:
         return {f"{key}_{s}": None for key, _ in variants for s in ("median_ms", "max_ms")}
     procs = [SlamProcessor(_cli_config(**changes)) for _, changes in variants]
