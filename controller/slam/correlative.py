@@ -94,8 +94,10 @@ class SearchPrior:
                    2.0 * n * scan_sigma ** 2 / max(n_points, 1))
 
     def heading_penalty(self, dtheta: np.ndarray) -> np.ndarray:
-        """w·Δθ²/σ_θ² for headings ``dtheta`` (rad) from the centre's."""
-        return self.weight * self.inv_var[2] * np.asarray(dtheta, dtype=float) ** 2
+        """w·Δθ²/σ_θ² for headings ``dtheta`` (rad) from the centre's, Δθ wrapped to ±π (a
+        window of ±π holds the half turn at both ends: the same heading, the same penalty)."""
+        d = np.angle(np.exp(1j * np.asarray(dtheta, dtype=float)))
+        return self.weight * self.inv_var[2] * d ** 2
 
     def block_penalty(self, dx: np.ndarray, dy: np.ndarray, span: int, res: float
                       ) -> np.ndarray:

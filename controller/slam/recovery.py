@@ -130,9 +130,11 @@ def gap_search(grid_map: MultiResolutionMap, centre: np.ndarray,
     if s.search_prior and prior_cov is not None:
         prior = SearchPrior.from_covariance(prior_cov, scan_sigma, len(points_base), s.points)
     n_gate = min(s.gate_candidates, s.candidates) if prior_cov is not None else 0
-    found, complete = _candidates(grid_map, centre, points_base, window_xy, window_theta,
-                                  replace(s, candidates=s.candidates - n_gate), prior)
-    if n_gate:  # the prior's 2σ box (each axis's 95 % interval), the scan alone inside it
+    found, complete = [], True
+    if s.candidates > n_gate:
+        found, complete = _candidates(grid_map, centre, points_base, window_xy, window_theta,
+                                      replace(s, candidates=s.candidates - n_gate), prior)
+    if n_gate:  # the prior's 2σ box (each axis's 95 % interval), the same score inside it
         sd = np.sqrt(np.diag(prior_cov))
         more, done = _candidates(grid_map, centre, points_base,
                                  min(window_xy, 2.0 * float(max(sd[0], sd[1]))),
