@@ -70,12 +70,21 @@ class RangeSensorParams:
     return drops out with probability (r / dark_max_range)² (return energy ∝ 1/r²)."""
     height: float = 0.03
     """Height of the sensor beams above the floor (m)."""
+    self_hits: bool = True
+    """The robot's own parts in a cone return ranges, as a real ranger's do (the simulator;
+    :mod:`controller.self_view`)."""
+    filter: bool = True
+    """The driver mask (:func:`controller.self_view.mask_self_readings`): a reading at or
+    beyond where the cone meets the robot, from the measured joint angles, is masked (NaN)."""
+    filter_margin: float = 0.02
+    """Margin (m) of the driver mask, beside 3σ(r): the body model's and the encoders' error."""
 
 
 RANGE_SENSOR_PRESETS: dict[str, dict[str, Any]] = {
     "vl53l0x": {},
     "ideal": {"cone_half_angle": 0.0, "cone_rays": 1, "max_range": 1.0, "latency": 0.0,
-              "sigma": 0.005, "sigma_rel": 0.0, "dark_max_range": 1.0},
+              "sigma": 0.005, "sigma_rel": 0.0, "dark_max_range": 1.0, "self_hits": False,
+              "filter": False},
 }
 """Named link sensor classes: the values that differ from the dataclass defaults."""
 
@@ -259,6 +268,8 @@ class RobotParams:
             _check(_finite(getattr(la, key)) and getattr(la, key) >= 0, f"laser.{key}",
                    "must be ≥ 0")
         _check(rs.dark_max_range > 0, "range_sensor.dark_max_range", "must be > 0")
+        _check(_finite(rs.filter_margin) and rs.filter_margin >= 0, "range_sensor.filter_margin",
+               "must be ≥ 0")
         _check(la.preset in LASER_PRESETS, "laser.preset",
                f"must be one of {', '.join(LASER_PRESETS)}, got {la.preset!r}")
         _check(isinstance(la.beams, int) and la.beams >= 2, "laser.beams", "must be an integer ≥ 2")

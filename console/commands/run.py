@@ -176,6 +176,7 @@ def simulate(field, case, pose: str, seed: int, robot, params, duration: float,
            "sim_time": round(sim, 3), "wall_time": round(wall, 3),
            "realtime_factor": round(sim / wall, 2) if wall > 0 else None,
            "mode_switches": sum(1 for e in loop.events if e["type"] == "mode_switch"),
+           "range_self_masked": int(session.backend.health().metrics.get("range_self_masked", 0)),
            "faults": [e for e in loop.events if e["type"] == "fault"][:5]}
     if goal:
         out["goal"] = {"center": [float(center[0]), float(center[1])], "radius": radius}

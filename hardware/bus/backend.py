@@ -37,6 +37,7 @@ import numpy as np
 
 from controller.laser_filter import filter_scan
 from controller.robot import RobotParams
+from controller.self_view import filter_readings
 from controller.sensors import sensor_mounting
 from hardware.dynamixel import control_table as ct
 from hardware.dynamixel.bus import DynamixelBus
@@ -94,6 +95,7 @@ class BusBackend(Backend):
         self._t = float("nan")
         self._ranges = np.full(len(sensor_mounting(robot)), np.nan)
         self._ranges_t = float("nan")
+        self._self_masked = 0  # link-sensor readings the driver masked as the robot itself
         self._range_period = 1.0 / robot.range_sensor.rate
         self._next_range = -np.inf
         self._failures = 0
@@ -247,6 +249,7 @@ class BusBackend(Backend):
         msg = (f"Dynamixel bus {self.bus_port} at {self.hw.bus.baud_rate} bit/s, state "
                f"{self.state.value}") + (f"; {'; '.join(bad)}" if bad else "")
         metrics = {k: float(v) for k, v in stats.items() if isinstance(v, (int, float))}
+        metrics["range_self_masked"] = float(self._self_masked)
         return Health(ok=ok, message=msg, devices=dict(self._devices), metrics=metrics)
 
     def drain_events(self) -> list[dict]:
@@ -301,7 +304,10 @@ class BusBackend(Backend):
                 ranges[list(b.sensors)] = board_ranges(b, raw)
             else:
                 ranges[list(b.sensors)] = np.nan  # no reading: nothing seen, never stale points
-        self._ranges, self._ranges_t = ranges, now
+        # The driver mask (the robot's own body in a cone) from the measured joint angles.
+        self._ranges, masked = filter_readings(ranges, self._phi, self._psi, self.robot)
+        self._self_masked += masked
+        self._ranges_t = now
         return msg
 
     def _send(self, u: np.ndarray, psi_ref: np.ndarray) -> None:

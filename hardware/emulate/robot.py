@@ -68,7 +68,7 @@ class EmulatedRobot:
         self.directory = Path(directory)
         self.directory.mkdir(parents=True, exist_ok=True)
         # Raw scans, as a Hokuyo sends them: the bus backend runs the driver filter.
-        self.sim = SimBackend(field, robot, seed=seed, clock=WallClock(), laser_filter=False)
+        self.sim = SimBackend(field, robot, seed=seed, clock=WallClock(), driver_filters=False)
         self.sim.configure()
         self.yaw, self.pitch = JointMap(hardware.yaw), JointMap(hardware.pitch)
         self._lock = threading.RLock()

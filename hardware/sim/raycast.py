@@ -202,30 +202,3 @@ def cast_rays_loop(snap: Snapshot, origins: np.ndarray, dirs: np.ndarray, height
                 best = min(best, -bq - math.sqrt(disc))
         out.append(best if best <= max_range else math.inf)
     return np.array(out)
-
-
-def cast_boxes(origin: np.ndarray, dirs: np.ndarray, corners: np.ndarray, z_lo: np.ndarray,
-               z_hi: np.ndarray) -> np.ndarray:
-    """3D range (K,) (m, inf = none) from ``origin`` (3,) along unit ``dirs`` (K, 3) to the
-    nearest of P vertical prisms: rectangles ``corners`` (P, 4, 2) (in order around each)
-    from height ``z_lo`` to ``z_hi`` (P,) (slab test in each prism's own frame)."""
-    c0 = corners[:, 0]
-    ex, ey = corners[:, 1] - c0, corners[:, 3] - c0
-    lx, ly = np.linalg.norm(ex, axis=1), np.linalg.norm(ey, axis=1)
-    ex, ey = ex / lx[:, None], ey / ly[:, None]
-    rel = origin[:2] - c0  # (P, 2)
-    o_uvz = np.stack([np.sum(rel * ex, axis=1), np.sum(rel * ey, axis=1),
-                      np.full(len(c0), origin[2])], axis=1)  # (P, 3)
-    d_uvz = np.stack([dirs[:, :2] @ ex.T, dirs[:, :2] @ ey.T,
-                      np.broadcast_to(dirs[:, 2:3], (len(dirs), len(c0)))], axis=-1)  # (K, P, 3)
-    lo = np.stack([np.zeros(len(c0)), np.zeros(len(c0)), z_lo], axis=1)
-    hi = np.stack([lx, ly, z_hi], axis=1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t1 = (lo - o_uvz) / d_uvz
-        t2 = (hi - o_uvz) / d_uvz
-    inside = (o_uvz >= lo) & (o_uvz <= hi)  # (P, 3): a parallel ray inside the slab
-    tmin = np.where(d_uvz == 0, np.where(inside, -np.inf, np.inf), np.minimum(t1, t2))
-    tmax = np.where(d_uvz == 0, np.where(inside, np.inf, -np.inf), np.maximum(t1, t2))
-    t_in, t_out = tmin.max(axis=-1), tmax.min(axis=-1)
-    t = np.where((t_in <= t_out) & (t_out >= 0), np.maximum(t_in, 0.0), np.inf)
-    return t.min(axis=1) if t.shape[1] else np.full(len(dirs), np.inf)

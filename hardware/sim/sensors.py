@@ -7,7 +7,9 @@ Link range sensors (:class:`LinkRangeSim`, ``RobotParams.range_sensor``). Each s
 that class reports it. A ray returns when its range r is within the surface's reach at the
 incidence angle i, r ≤ R √cos i (Lambertian target: energy ∝ cos i / r²), R = ``max_range``
 (matte, glass) or ``dark_max_range`` (dark; a dark return also drops out with probability
-(r / R√cos i)²). Noise: Gaussian σ(r) = max(sigma, sigma_rel · r). Below ``min_range`` the
+(r / R√cos i)²). With ``self_hits`` the robot's own parts in a cone return too
+(:func:`controller.self_view.self_ranges` at the true φ, ψ). Noise: Gaussian
+σ(r) = max(sigma, sigma_rel · r). Below ``min_range`` the
 reading is NaN (``below_min = "none"``) or ``min_range`` (``"min"``); a reading also drops out
 (NaN) with probability ``dropout``. The simulator delivers it ``latency`` s later.
 
@@ -34,11 +36,12 @@ import numpy as np
 
 from controller.laser_filter import beam_directions, body_boxes, laser_geometry, rest_heights
 from controller.robot import RobotParams
-from controller.sensors import sensor_mounting, sensor_rays_map, sigma_of_range
+from controller.self_view import cast_prisms, cone_rays_map, self_ranges
+from controller.sensors import sensor_mounting, sigma_of_range
 from controller.world.geometry import Snapshot
 
 from ..backend import Scan
-from .raycast import cast_boxes, cast_fan, cast_rays
+from .raycast import cast_fan, cast_rays
 
 
 def returns(hits, snap: Snapshot, reach: float, dark_reach: float, surfaces: bool,
@@ -73,19 +76,15 @@ class LinkRangeSim:
         rs = robot.range_sensor
         self.period = 1.0 / rs.rate
         self.latency = rs.latency
-        self._offsets = (np.linspace(-rs.cone_half_angle, rs.cone_half_angle, rs.cone_rays)
-                         if rs.cone_rays > 1 else np.zeros(1))
 
     def cone_rays(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Ray origins (S, C, 2) and unit directions (S, C, 2) (map frame) of every sensor's
-        cone for the configuration q (n+2,): C rays evenly over ±cone_half_angle."""
-        origins, dirs = sensor_rays_map(q, self.robot, self.mounting)
-        a = np.arctan2(dirs[:, 1], dirs[:, 0])[:, None] + self._offsets[None]
-        return (np.broadcast_to(origins[:, None], a.shape + (2,)),
-                np.stack([np.cos(a), np.sin(a)], axis=-1))
+        cone for the configuration q (n+2,) (:func:`controller.self_view.cone_rays_map`)."""
+        return cone_rays_map(q, self.robot, self.mounting)
 
-    def measure(self, q: np.ndarray, snap: Snapshot) -> np.ndarray:
-        """(S,) readings (m), NaN = no return, for the true configuration q (n+2,)."""
+    def measure(self, q: np.ndarray, snap: Snapshot, psi: np.ndarray | None = None) -> np.ndarray:
+        """(S,) readings (m), NaN = no return, for the true configuration q (n+2,) and pitch
+        angles ψ (n−1,) (None: level)."""
         rs = self.robot.range_sensor
         origins, dirs = self.cone_rays(q)
         S, C = origins.shape[:2]
@@ -94,6 +93,8 @@ class LinkRangeSim:
         rng = self.rng if self.noise else None
         r = returns(hits, snap, rs.max_range, rs.dark_max_range, True, rng).reshape(S, C)
         r = r.min(axis=1)  # the nearest return of the cone
+        if rs.self_hits:  # the robot's own parts in the cone return too
+            r = np.minimum(r, self_ranges(q, psi, self.robot, self.mounting))
         if self.noise:
             sig = sigma_of_range(r, rs.sigma, rs.sigma_rel)
             r = r + np.where(np.isfinite(r), self.rng.normal(0.0, 1.0, r.shape) * sig, 0.0)
@@ -152,7 +153,7 @@ class LaserSim:
         if len(cand) == 0:
             return r
         out = r.copy()
-        own = cast_boxes(np.array([geo.x0, 0.0, geo.z0]), d[cand], boxes.corners, boxes.z_lo,
+        own = cast_prisms(np.array([geo.x0, 0.0, geo.z0]), d[cand], boxes.corners, boxes.z_lo,
                          boxes.z_hi)
         out[cand] = np.minimum(r[cand], own)
         return out

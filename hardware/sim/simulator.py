@@ -55,6 +55,7 @@ from controller.kinematics import link_angles, link_centers
 from controller.laser_filter import filter_scan
 from controller.model import constraint_rows, head_velocity_from_joints
 from controller.robot import RobotParams
+from controller.self_view import filter_readings
 from controller.world.field import Field, load_field
 
 from ..backend import Backend, BackendState, Clock, GroundTruth, Health, Measurements, SimClock
@@ -90,15 +91,17 @@ class SimBackend(Backend):
     velocity_sigma : yaw rate reading noise (rad/s) before quantisation to 0.229 rpm
     truth_rate : rate (Hz) of the clearance/collision ground truth (≈0.4 ms each): at
         0.05 m/s the body moves 2.5 mm between samples at the default 20 Hz
-    laser_filter : apply the laser driver filter (:mod:`controller.laser_filter`, if
-        ``laser.filter``) to the scans :meth:`read` returns; False gives the raw scans a
-        laser emulator streams (the bus backend filters them, as on the robot)
+    driver_filters : apply the drivers' filters to what :meth:`read` returns, as on the robot:
+        the laser's (:mod:`controller.laser_filter`, if ``laser.filter``) to the scans and the
+        link sensors' mask of the robot's own body (:mod:`controller.self_view`, if
+        ``range_sensor.filter``) to the readings; False gives the raw data the emulators
+        stream (the bus backend filters them)
     """
 
     def __init__(self, field: Field | str = "A", robot: RobotParams | None = None,
                  seed: int = 0, clock: Clock | None = None, substep: float = 1e-2,
                  noise: bool = True, encoder_sigma: float = 5e-4, truth_rate: float = 20.0,
-                 velocity_sigma: float = 5e-3, laser_filter: bool = True):
+                 velocity_sigma: float = 5e-3, driver_filters: bool = True):
         super().__init__()
         self.field = field if isinstance(field, Field) else load_field(field)
         self.robot = (robot or RobotParams()).validate()
@@ -110,7 +113,7 @@ class SimBackend(Backend):
         self.seed, self.substep, self.noise = seed, float(substep), noise
         self.encoder_sigma, self.truth_rate = encoder_sigma, float(truth_rate)
         self.velocity_sigma = float(velocity_sigma)
-        self.laser_filter = bool(laser_filter)
+        self.driver_filters = bool(driver_filters)
         self._reset_state()
 
     # ---- public sim-only API ----------------------------------------------------------
@@ -219,9 +222,14 @@ class SimBackend(Backend):
         phi, psi = self._encoder(self._q[3:]), self._encoder(self._psi)
         phi_dot = self._rate(self._joint_velocity(self._q[3:]))
         self._deliver_ranges(self._t)
+        if not self._ranges_masked:  # the driver's, once a reading: the robot's own body
+            if self.driver_filters:
+                self._ranges, masked = filter_readings(self._ranges, phi, psi, self.robot)
+                self._self_masked += masked
+            self._ranges_masked = True
         # The driver filter, as on the robot: from the measured joint angles.
         scan, self._scan = self._scan, None
-        if self.laser_filter:
+        if self.driver_filters:
             scan = filter_scan(scan, phi, psi, self.robot)
         slip, self._slip_peak = self._slip_peak, np.zeros(self.n - 1)
         pose = self._pose
@@ -247,7 +255,8 @@ class SimBackend(Backend):
         else:
             devices["wheels"] = "ok"
         return Health(ok=self.state is not BackendState.ERROR, message=msg, devices=devices,
-                      metrics={"slip_max": slip, "sim_time": self._t})
+                      metrics={"slip_max": slip, "sim_time": self._t,
+                               "range_self_masked": float(self._self_masked)})
 
     # ---- internals -------------------------------------------------------------------
     def _reset_state(self) -> None:
@@ -266,6 +275,8 @@ class SimBackend(Backend):
         self._last_slip = 0.0
         self._ranges = np.full(len(self._links.mounting), np.nan)
         self._ranges_t = float("nan")
+        self._ranges_masked = True
+        self._self_masked = 0
         self._pending: deque[tuple[float, np.ndarray]] = deque()
         self._scan = None
         self._truth_prev = None
@@ -274,13 +285,15 @@ class SimBackend(Backend):
 
     def _sample_range(self, q: np.ndarray, t: float) -> None:
         # A reading comes ``latency`` s after its measurement (docs/hardware.md).
-        self._pending.append((t + self._links.latency, self._links.measure(q, self.field.world.at(t))))
+        reading = self._links.measure(q, self.field.world.at(t), psi=self._psi)
+        self._pending.append((t + self._links.latency, reading))
         self._next_range += self._links.period
         self._deliver_ranges(self._t)
 
     def _deliver_ranges(self, now: float) -> None:
         while self._pending and self._pending[0][0] <= now + 1e-12:
             self._ranges_t, self._ranges = self._pending.popleft()
+            self._ranges_masked = False
 
     def _sample_truth(self, q: np.ndarray, t: float) -> None:
         snap = self.field.world.at(t)

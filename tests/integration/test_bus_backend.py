@@ -4,8 +4,11 @@ The emulator runs in its own process (``EmulatorProcess``) with the baud-rate ti
 the host sees the same bus a robot would present; faults are injected in the emulator.
 """
 
+import json
+import math
 import threading
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -14,6 +17,7 @@ from console.record.recording import read_messages
 from console.session import build_bus_session
 from controller.body import contact
 from controller.robot import RobotParams
+from controller.self_view import self_ranges
 from controller.status import Status
 from hardware.backend import BackendState, Command
 from hardware.bus.backend import BusBackend, BusFault
@@ -255,3 +259,50 @@ def test_servos_without_fast_sync_read_are_read_with_sync_read(tmp_path):
             assert emu.summary()["bus"]["unsupported"] == 0  # it was never asked
         finally:
             b.close()
+
+
+def test_the_bus_driver_masks_what_the_link_sensors_read_of_the_robot_itself(tmp_path):
+    # A U-shaped body (joints 1-4 at 45°): link 1's and link 5's sensors look at each other
+    # across the U. The emulated boards stream what a ranger reads, the robot included; the
+    # bus backend masks it from the joint angles it has read (controller/self_view.py).
+    robot = RobotParams()
+    phi = [math.pi / 4] * 4 + [0.0] * (robot.n - 5)
+    path = tmp_path / "u.json"
+    path.write_text(json.dumps({
+        "name": "u", "bounds": [-1.0, -1.0, 1.0, 1.0], "obstacles": [],
+        "robot": {"head": [0.0, 0.0, math.pi], "phi": phi},
+        "goal": {"center": [0.5, 0.5], "radius": 0.1}, "path": [[0.0, 0.0], [0.5, 0.5]]}))
+    q = np.r_[0.0, 0.0, math.pi, phi]
+    seen = self_ranges(q, None, robot)
+    body = np.isfinite(seen) & (seen > robot.range_sensor.min_range)
+    assert body.sum() >= 2
+    with EmulatorProcess(field=str(path), seed=0, laser=False) as emu:
+        b = BusBackend(robot, default_hardware(robot), emu.paths["bus"], None)
+        try:
+            b.configure()
+            deadline = time.monotonic() + 5.0
+            m = b.read()
+            while not np.isfinite(m.ranges_t) and time.monotonic() < deadline:
+                time.sleep(0.05)
+                m = b.read()
+            time.sleep(0.1)
+            m = b.read()
+            masked = b.health().metrics["range_self_masked"]
+        finally:
+            b.close()
+    assert np.all(np.isnan(m.ranges[body])), m.ranges[body]
+    assert masked >= body.sum()
+    # With the mask off the same readings reach the controller (what the boards send).
+    off = replace(robot, range_sensor=replace(robot.range_sensor, filter=False))
+    with EmulatorProcess(field=str(path), seed=0, laser=False) as emu:
+        b = BusBackend(off, default_hardware(off), emu.paths["bus"], None)
+        try:
+            b.configure()
+            deadline = time.monotonic() + 5.0
+            m = b.read()
+            while not np.isfinite(m.ranges).any() and time.monotonic() < deadline:
+                time.sleep(0.05)
+                m = b.read()
+        finally:
+            b.close()
+    assert np.isfinite(m.ranges[body]).all(), m.ranges[body]
