@@ -166,11 +166,11 @@ def occluded_by_body(q: np.ndarray, ranges: np.ndarray, robot: RobotParams,
     configuration q (n+2,) the readings ``ranges`` (S,) (m) were placed with.
 
     Such a reading cannot lie where :func:`range_points_map` puts it, on the axis at its
-    range: the robot's own body is there, or in front of it. A real ranger whose cone sees the
-    robot returns the robot; the simulator's (which casts against the obstacles only) returns
-    the nearest obstacle in the cone, beyond the body or beside it up to range ×
-    sin(half-angle) off the axis, and its point may land on the body (field B's tail sensor read 0.66–0.69 m across
-    the curled body and put 31 points on the head, 0.13 m from every obstacle:
+    range: the robot's own body is there, or in front of it. A ranger whose cone sees the
+    robot returns the robot, and the driver mask (:mod:`controller.self_view`) removes such
+    readings before the controller sees them; this test is the head check's own, on the
+    axis alone (before the mask the simulator's cones passed through the body: field B's
+    tail sensor read 0.66–0.69 m across the curled body and put 31 points on the head,
     docs/autonomy.md §8.8). NaN ranges (no return) are never occluded.
     """
     m = sensor_mounting(robot) if mounting is None else mounting
