@@ -190,3 +190,9 @@ def filter_readings(ranges: np.ndarray, phi: np.ndarray, psi: np.ndarray | None,
     q = np.concatenate([[0.0, 0.0, np.pi], np.asarray(phi, dtype=float)])
     out, masked = mask_self_readings(ranges, q, psi, robot)
     return out, int(masked.sum())
+
+
+def masked_note(status: str, count: int) -> str:
+    """A range-sensor device status with the count of readings the mask has removed, for the
+    operator: ``"ok"`` stays ``"ok"`` until the first."""
+    return status if count == 0 else f"{status}; {count} readings of the robot itself masked"

@@ -37,7 +37,7 @@ import numpy as np
 
 from controller.laser_filter import filter_scan
 from controller.robot import RobotParams
-from controller.self_view import filter_readings
+from controller.self_view import filter_readings, masked_note
 from controller.sensors import sensor_mounting
 from hardware.dynamixel import control_table as ct
 from hardware.dynamixel.bus import DynamixelBus
@@ -245,12 +245,15 @@ class BusBackend(Backend):
     def health(self) -> Health:
         stats = dict(getattr(self.bus, "stats", {}) or {}) if self.bus is not None else {}
         ok = self.state is not BackendState.ERROR and self._failures == 0
-        bad = [f"{k}: {v}" for k, v in self._devices.items() if not v.startswith(("ok", "none"))]
+        devices = dict(self._devices)
+        if devices.get("range_sensors", "").startswith("ok"):
+            devices["range_sensors"] = masked_note(devices["range_sensors"], self._self_masked)
+        bad = [f"{k}: {v}" for k, v in devices.items() if not v.startswith(("ok", "none"))]
         msg = (f"Dynamixel bus {self.bus_port} at {self.hw.bus.baud_rate} bit/s, state "
                f"{self.state.value}") + (f"; {'; '.join(bad)}" if bad else "")
         metrics = {k: float(v) for k, v in stats.items() if isinstance(v, (int, float))}
         metrics["range_self_masked"] = float(self._self_masked)
-        return Health(ok=ok, message=msg, devices=dict(self._devices), metrics=metrics)
+        return Health(ok=ok, message=msg, devices=devices, metrics=metrics)
 
     def drain_events(self) -> list[dict]:
         events, self._events = self._events, []

@@ -55,7 +55,7 @@ from controller.kinematics import link_angles, link_centers
 from controller.laser_filter import filter_scan
 from controller.model import constraint_rows, head_velocity_from_joints
 from controller.robot import RobotParams
-from controller.self_view import filter_readings
+from controller.self_view import filter_readings, masked_note
 from controller.world.field import Field, load_field
 
 from ..backend import Backend, BackendState, Clock, GroundTruth, Health, Measurements, SimClock
@@ -246,8 +246,8 @@ class SimBackend(Backend):
     def health(self) -> Health:
         slip = max(self._last_slip, float(np.max(np.abs(self._slip_peak))))
         torque = "torque on" if self._torque else "torque off"
-        devices = {"yaw_servos": torque, "pitch_servos": torque, "range_sensors": "ok",
-                   "laser": "ok"}
+        devices = {"yaw_servos": torque, "pitch_servos": torque,
+                   "range_sensors": masked_note("ok", self._self_masked), "laser": "ok"}
         msg = f"simulator on field '{self.field.name}', state {self.state.value}"
         if slip > SLIP_WARN:
             msg += f"; wheels slipping sideways (max {slip:.4f} m/s): command inconsistent"

@@ -37,8 +37,14 @@ def _backend(emulator, laser=True, **hw) -> BusBackend:
                       emulator.paths["bus"], emulator.paths["laser"] if laser else None)
 
 
+# What a test that is not about the bus's timing waits for an answer (s): the emulator's
+# process can be off its core for more than the default 5 ms × 3 tries on a loaded machine
+# (test_lifecycle failed 2 of 5 times so at load 8 on main, no answer from one ID mid-configure).
+PATIENT = {"timeout": 0.05}
+
+
 def test_lifecycle_torque_and_motion_over_the_bus(emulator):
-    b = _backend(emulator, laser=False)
+    b = _backend(emulator, laser=False, bus=PATIENT)
     try:
         b.configure()
         assert b.bus.read(1, 64, 1) == b"\x00"  # torque off after configure
@@ -277,7 +283,7 @@ def test_the_bus_driver_masks_what_the_link_sensors_read_of_the_robot_itself(tmp
     body = np.isfinite(seen) & (seen > robot.range_sensor.min_range)
     assert body.sum() >= 2
     with EmulatorProcess(field=str(path), seed=0, laser=False) as emu:
-        b = BusBackend(robot, default_hardware(robot), emu.paths["bus"], None)
+        b = BusBackend(robot, hardware_from_dict({"bus": PATIENT}, robot), emu.paths["bus"], None)
         try:
             b.configure()
             deadline = time.monotonic() + 5.0
@@ -295,7 +301,7 @@ def test_the_bus_driver_masks_what_the_link_sensors_read_of_the_robot_itself(tmp
     # With the mask off the same readings reach the controller (what the boards send).
     off = replace(robot, range_sensor=replace(robot.range_sensor, filter=False))
     with EmulatorProcess(field=str(path), seed=0, laser=False) as emu:
-        b = BusBackend(off, default_hardware(off), emu.paths["bus"], None)
+        b = BusBackend(off, hardware_from_dict({"bus": PATIENT}, off), emu.paths["bus"], None)
         try:
             b.configure()
             deadline = time.monotonic() + 5.0

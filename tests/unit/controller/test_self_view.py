@@ -95,9 +95,13 @@ def test_the_simulator_backend_masks_its_own_body_in_what_it_reads():
         sim.configure()
         sim.advance(0.2)
         m = sim.read()
-        counts[filters] = (int(np.isfinite(m.ranges).sum()),
-                           sim.health().metrics["range_self_masked"])
+        h = sim.health()
+        counts[filters] = (int(np.isfinite(m.ranges).sum()), h.metrics["range_self_masked"],
+                           h.devices["range_sensors"])
     # Raw (what the emulated sensor boards stream): the robot's own body is read; filtered
     # (what the controller gets, as from the bus backend): none of it, and counted.
     assert counts[False][0] >= 2 and counts[False][1] == 0
     assert counts[True][0] == 0 and counts[True][1] >= 2
+    # The operator sees it in the device's status (the page's health panel).
+    assert counts[False][2] == "ok"
+    assert counts[True][2] == f"ok; {int(counts[True][1])} readings of the robot itself masked"
