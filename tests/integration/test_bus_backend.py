@@ -57,11 +57,17 @@ def test_lifecycle_torque_and_motion_over_the_bus(emulator):
         u[0] = 0.5  # joint 1 only: the others hold
         psi_ref = np.zeros(8)
         psi_ref[3] = 0.1  # pitch joint 4 lifts
-        t_end = time.monotonic() + 0.6
-        while time.monotonic() < t_end:
+        # Drive for 0.6 s, and on until joint 1 has turned 0.25 rad: on a loaded machine the
+        # emulator's physics thread can run far behind the wall clock (it once showed 0.009 rad
+        # after 0.6 s), and what is judged is the motion, not the emulator's pace.
+        t0 = time.monotonic()
+        while True:
             b.write(Command(u=u, psi_ref=psi_ref))
             m = b.read()
             time.sleep(0.01)
+            elapsed = time.monotonic() - t0
+            if elapsed > 10.0 or (elapsed >= 0.6 and m.phi[0] - m0.phi[0] > 0.25):
+                break
         lifted = emulator.pose()["lifted"]
         b.stop()
         dphi = m.phi - m0.phi
@@ -69,7 +75,7 @@ def test_lifecycle_torque_and_motion_over_the_bus(emulator):
         # lifts (pitch joint 4 at link 5's axle raises the rear behind it)
         expected = [i + 2 for i, down in enumerate(contact(psi_ref, RobotParams())) if not down]
         assert expected and lifted == expected, (lifted, expected)
-        assert 0.2 < dphi[0] < 0.35  # 0.5 rad/s for ~0.6 s (servo saturation, jitter)
+        assert 0.25 < dphi[0] <= 0.5 * elapsed + 0.02  # at 0.5 rad/s, never faster
         assert np.all(np.abs(dphi[1:]) < 0.01)
         # Present Velocity, read with the positions (128..135): the rate of joint 1 to within
         # the noise and one 0.229 rpm step, the others still
