@@ -168,7 +168,9 @@ def test_crc_torn_and_garbage_answers_are_retried_and_the_robot_keeps_driving(em
 
 def test_silent_servo_degrades_then_stops_safely_and_the_recording_keeps_everything(emulator, tmp_path):
     cfg = tmp_path / "robot.toml"
-    cfg.write_text("[hardware.bus]\nmax_consecutive_failures = 3\n")
+    # PATIENT's timeout: a servo that is silent is silent at any timeout; one that answers
+    # late at setup on a loaded machine (ID 6 once, in a full-suite run) is not this test's.
+    cfg.write_text(f"[hardware.bus]\nmax_consecutive_failures = 3\ntimeout = {PATIENT['timeout']}\n")
     s = _session(emulator, tmp_path, case=1, config=cfg)
     path = s.loop.start_recording(tmp_path / "fault.mcap")
     try:
