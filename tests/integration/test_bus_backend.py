@@ -9,6 +9,7 @@ import math
 import threading
 import time
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -290,33 +291,26 @@ def test_the_bus_driver_masks_what_the_link_sensors_read_of_the_robot_itself(tmp
     seen = self_ranges(q, None, robot)
     body = np.isfinite(seen) & (seen > robot.range_sensor.min_range)
     assert body.sum() >= 2
-    with EmulatorProcess(field=str(path), seed=0, laser=False) as emu:
+    m, masked = _sensor_reading(robot, path)
+    assert np.all(np.isnan(m.ranges[body])), m.ranges[body]
+    assert masked >= body.sum()
+    # With the mask off the same readings reach the controller (what the boards send).
+    m, masked = _sensor_reading(replace(robot, range_sensor=replace(robot.range_sensor,
+                                                                    filter=False)), path)
+    assert np.isfinite(m.ranges[body]).all() and masked == 0, m.ranges[body]
+
+
+def _sensor_reading(robot: RobotParams, field: Path):
+    """The first whole link-sensor reading over the bus on ``field``, and the backend's count
+    of masked readings."""
+    with EmulatorProcess(field=str(field), seed=0, laser=False) as emu:
         b = BusBackend(robot, hardware_from_dict({"bus": PATIENT}, robot), emu.paths["bus"], None)
         try:
             b.configure()
             deadline = time.monotonic() + 5.0
-            m = b.read()
-            while not np.isfinite(m.ranges_t) and time.monotonic() < deadline:
+            while not np.isfinite(b.read().ranges_t) and time.monotonic() < deadline:
                 time.sleep(0.05)
-                m = b.read()
             time.sleep(0.1)
-            m = b.read()
-            masked = b.health().metrics["range_self_masked"]
+            return b.read(), b.health().metrics["range_self_masked"]
         finally:
             b.close()
-    assert np.all(np.isnan(m.ranges[body])), m.ranges[body]
-    assert masked >= body.sum()
-    # With the mask off the same readings reach the controller (what the boards send).
-    off = replace(robot, range_sensor=replace(robot.range_sensor, filter=False))
-    with EmulatorProcess(field=str(path), seed=0, laser=False) as emu:
-        b = BusBackend(off, hardware_from_dict({"bus": PATIENT}, off), emu.paths["bus"], None)
-        try:
-            b.configure()
-            deadline = time.monotonic() + 5.0
-            m = b.read()
-            while not np.isfinite(m.ranges).any() and time.monotonic() < deadline:
-                time.sleep(0.05)
-                m = b.read()
-        finally:
-            b.close()
-    assert np.isfinite(m.ranges[body]).all(), m.ranges[body]
