@@ -38,7 +38,6 @@ from functools import lru_cache
 import numpy as np
 
 from .body import rest
-from .kinematics import link_angles, link_centers, rectangles, side_normals
 from .robot import RobotParams
 
 
@@ -107,21 +106,15 @@ def beam_directions(angles: np.ndarray, pitch: float) -> np.ndarray:
 
 
 def body_boxes(phi: np.ndarray, psi: np.ndarray, robot: RobotParams) -> BodyBoxes:
-    """Links 2..n and their wheels for yaw angles φ (n−1,) and pitch angles ψ (n−1,) (rad):
-    bodies 2l × body_width × body_height, wheels 2r × wheel_width × 2r, at the heights of the
-    body model's rest. Link 1 carries the laser and is left out."""
+    """Links 2..n and their wheels for yaw angles φ (n−1,) and pitch angles ψ (n−1,) (rad),
+    head frame: :func:`controller.self_view.body_parts_map` without link 1, which carries the
+    laser."""
+    from .self_view import body_parts_map  # self_view builds on this module's rest heights
+
     q = np.concatenate([[0.0, 0.0, np.pi], np.asarray(phi, dtype=float)])  # head frame
-    theta = link_angles(q)
-    p = link_centers(q, robot.l, theta)
-    z = rest_heights(psi, robot)[0]
-    bodies = rectangles(p[1:], theta[1:], robot.l, robot.body_width / 2.0)
-    nrm = side_normals(theta[1:]) * robot.b
-    wheels = rectangles(np.concatenate([p[1:] + nrm, p[1:] - nrm]), np.tile(theta[1:], 2),
-                        robot.wheel_radius, robot.wheel_width / 2.0)
-    zc = np.concatenate([z[1:], z[1:], z[1:]])
-    half = np.concatenate([np.full(robot.n - 1, robot.body_height / 2.0),
-                           np.full(2 * (robot.n - 1), robot.wheel_radius)])
-    return BodyBoxes(corners=np.concatenate([bodies, wheels]), z_lo=zc - half, z_hi=zc + half)
+    parts = body_parts_map(q, psi, robot)
+    seen = parts.link >= 2
+    return BodyBoxes(corners=parts.corners[seen], z_lo=parts.z_lo[seen], z_hi=parts.z_hi[seen])
 
 
 def inside_boxes(points: np.ndarray, boxes: BodyBoxes, margin: float = 0.0) -> np.ndarray:
