@@ -24,6 +24,7 @@ def execute(cfg: dict[str, Any]) -> dict[str, Any]:
     """Run ``cfg`` headless and return its record: ``id``, ``columns``, ``summary`` (the
     ``run`` command's JSON summary) or ``error``, and where and how long it ran."""
     from console.commands.run import simulate
+    from controller.navigation.params import nav_params_from_dict
     from controller.params import params_from_dict
     from controller.robot import robot_from_dict
     from controller.world.field import field_from_dict
@@ -35,11 +36,12 @@ def execute(cfg: dict[str, Any]) -> dict[str, Any]:
         fld = field_from_dict(cfg["field"], source=cfg["field"].get("name", "field"))
         robot = robot_from_dict(cfg["robot"])
         params = params_from_dict(cfg["controller"])
+        nav = nav_params_from_dict(cfg["navigation"]) if "navigation" in cfg else None
         record["summary"] = simulate(fld, case=cfg["case"], pose=cfg["pose"], seed=cfg["seed"],
                                      robot=robot, params=params, duration=cfg["duration"],
                                      rate=cfg["rate"], speed=cfg["speed"],
                                      autopilot_pose=cfg["autopilot_pose"],
-                                     slam_prior=cfg.get("slam_prior", "odometry"),
+                                     slam_prior=cfg.get("slam_prior", "odometry"), nav=nav,
                                      **drive_arguments(cfg.get("drive", "autopilot")))
     except Exception as exc:  # the run's own failure: recorded, the sweep goes on
         record["error"] = f"{type(exc).__name__}: {exc}"

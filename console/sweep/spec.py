@@ -20,11 +20,13 @@ crossed with ``[vary]``). A key in ``set``, ``vary`` or ``points`` is a run key 
 controller key
 (:class:`controller.params.ControllerParams`: ``a_o``, ``d0``, ``dT``, ``mode_set``, …) or a
 robot key in the config's dict form (``body_width``, ``range_sensor.sigma``, ``laser.rate``,
-``laser.fov_deg``, …). Unknown keys, and bad values, are :class:`SpecError` naming the key,
+``laser.fov_deg``, …) or a navigation key (``navigation.check_margin``, …: the
+``[navigation]`` table of :class:`controller.navigation.params.NavParams`, which the
+``config`` file's own table starts from). Unknown keys, and bad values, are :class:`SpecError` naming the key,
 before anything runs.
 
 A run's configuration holds everything the run depends on (the field document itself, the
-full robot and controller parameters, the version); its id is a hash of it, so a second
+full robot, controller and navigation parameters, the version); its id is a hash of it, so a second
 invocation runs only what is missing, and a changed field or default runs again.
 """
 
@@ -39,6 +41,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from controller.navigation.params import NavParams, load_navigation, nav_params_from_dict
 from controller.params import ControllerParams, params_from_dict
 from controller.robot import (
     ConfigError,
@@ -83,6 +86,8 @@ class Spec:
     """Run keys and ``set`` keys that hold for every run."""
     robot: dict[str, Any]
     """The base robot in dict form (``RobotParams.to_dict()``)."""
+    navigation: dict[str, Any] = field(default_factory=lambda: NavParams().to_dict())
+    """The base navigation parameters in dict form (the config's ``[navigation]`` table)."""
     varied: list[str] = field(default_factory=list)
     """Keys that take more than one value across the points (the result columns)."""
     generated: dict[str, dict[str, Any]] = field(default_factory=dict)
@@ -108,7 +113,8 @@ def parse_spec(data: dict[str, Any], base_dir: Path = Path("."), name: str = "sw
     if "fields" not in data:
         raise SpecError("sweep spec: 'fields' is missing")
     try:
-        robot = load_robot(_path(data["config"], base_dir) if "config" in data else None)
+        config = _path(data["config"], base_dir) if "config" in data else None
+        robot, navigation = load_robot(config), load_navigation(config)
     except (ConfigError, OSError) as exc:
         raise SpecError(f"sweep spec: 'config': {exc}") from exc
     fields_, generated = _fields(data["fields"], base_dir, robot)
@@ -153,7 +159,8 @@ def parse_spec(data: dict[str, Any], base_dir: Path = Path("."), name: str = "sw
               if len({json.dumps(p.get(k), sort_keys=True) for p in points}) > 1
               or k in vary]
     spec = Spec(name=str(data.get("name", name)), fields=fields_, axes=axes, points=points,
-                base=base, robot=robot.to_dict(), varied=varied, generated=generated)
+                base=base, robot=robot.to_dict(), navigation=navigation.to_dict(),
+                varied=varied, generated=generated)
     for point in points:  # every value is checked before anything runs
         _robot_and_params(spec, point)
     return spec
@@ -172,12 +179,16 @@ def _table(data: dict, key: str) -> dict[str, Any]:
 
 
 def _classify(key: str, where: str) -> str:
-    """'run', 'controller' or 'robot'; an unknown key is an error naming it."""
+    """'run', 'controller', 'robot' or 'navigation'; an unknown key is an error naming it."""
     if key in RUN_KEYS:
         return "run"
     if key in {f.name for f in fields(ControllerParams)}:
         return "controller"
     head, _, sub = key.partition(".")
+    if head == "navigation" and sub == "speed":
+        raise SpecError(f"sweep spec: '{where}.{key}': the head's speed is the run key 'speed'")
+    if head == "navigation" and sub in {f.name for f in fields(NavParams)}:
+        return "navigation"
     name = lambda k: k[:-4] if k.endswith("_deg") else k  # noqa: E731
     sections = {"range_sensor": RangeSensorParams, "laser": LaserParams}
     if sub and head in sections and name(sub) in {f.name for f in fields(sections[head])}:
@@ -185,8 +196,9 @@ def _classify(key: str, where: str) -> str:
     if not sub and name(key) in {f.name for f in fields(RobotParams)} - set(sections):
         return "robot"
     raise SpecError(f"sweep spec: unknown key '{where}.{key}': not a run key "
-                    f"({', '.join(sorted(RUN_KEYS))}), a controller parameter or a robot key "
-                    "(e.g. body_width, range_sensor.sigma, laser.rate)")
+                    f"({', '.join(sorted(RUN_KEYS))}), a controller parameter, a robot key "
+                    "(e.g. body_width, range_sensor.sigma, laser.rate) or a navigation key "
+                    "(e.g. navigation.check_margin)")
 
 
 def _run_value(key: str, value: Any, where: str) -> Any:
@@ -260,16 +272,20 @@ def _seeds(g: dict, where: str) -> list[int]:
     return seeds
 
 
-def _robot_and_params(spec: Spec, point: dict[str, Any]) -> tuple[dict, dict]:
-    """The robot (dict form) and controller parameters (dict) of one point, validated."""
+def _robot_and_params(spec: Spec, point: dict[str, Any]) -> tuple[dict, dict, dict]:
+    """The robot (dict form), controller parameters and navigation parameters (dicts) of one
+    point, validated."""
     robot = copy.deepcopy(spec.robot)
     ctrl = ControllerParams().to_dict()
+    nav = dict(spec.navigation)
     items = {**spec.base, **point}
     # A sensor preset resets its section first; the point's other keys then apply on top.
     for key, value in sorted(items.items(), key=lambda kv: not kv[0].endswith(".preset")):
         kind = _classify(key, "vary") if key not in RUN_KEYS else "run"
         if kind == "controller":
             ctrl[key] = value
+        elif kind == "navigation":
+            nav[key.partition(".")[2]] = value
         elif kind == "robot":
             head, _, sub = key.partition(".")
             target, leaf = (robot[head], sub) if sub else (robot, key)
@@ -284,9 +300,10 @@ def _robot_and_params(spec: Spec, point: dict[str, Any]) -> tuple[dict, dict]:
     try:
         params = params_from_dict(ctrl)
         robot_obj = robot_from_dict(robot)
+        nav_obj = nav_params_from_dict(nav)
     except ConfigError as exc:
         raise SpecError(f"sweep spec: {exc}") from exc
-    return robot_obj.to_dict(), params.to_dict()
+    return robot_obj.to_dict(), params.to_dict(), nav_obj.to_dict()
 
 
 def runs(spec: Spec) -> list[dict[str, Any]]:
@@ -302,8 +319,9 @@ def runs(spec: Spec) -> list[dict[str, Any]]:
                 cfg = {**{k: v for k, v in spec.base.items() if k in RUN_KEYS},
                        "case": case, "seed": seed, "pose": pose}
                 cfg.update({k: v for k, v in point.items() if k in RUN_KEYS})
-                robot, ctrl = _robot_and_params(spec, point)
-                cfg.update(field=doc, robot=robot, controller=ctrl, version=__version__)
+                robot, ctrl, nav = _robot_and_params(spec, point)
+                cfg.update(field=doc, robot=robot, controller=ctrl, navigation=nav,
+                           version=__version__)
                 cfg["columns"] = {"field": fname, "case": cfg["case"], "seed": cfg["seed"],
                                   "pose": cfg["pose"], **{k: point.get(k, spec.base.get(k))
                                                          for k in spec.varied}}

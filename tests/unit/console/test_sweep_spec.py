@@ -125,3 +125,45 @@ def test_wilson_interval():
     lo, hi = wilson(5, 10)
     assert lo == pytest.approx(0.2366, abs=1e-3) and hi == pytest.approx(0.7634, abs=1e-3)
     assert wilson(0, 0) == (0.0, 1.0)
+
+
+def test_navigation_keys_reach_the_run(tmp_path):
+    from controller.navigation.params import NavParams
+
+    cfg = tmp_path / "robot.toml"
+    cfg.write_text("[navigation]\ncheck_margin = 0.03\nhorizon = 3.0\n")
+    configs = runs(_spec(f'fields = ["A"]\nconfig = "{cfg}"\n[set]\n"navigation.margin" = 0.03\n'
+                         '[vary]\n"navigation.check_margin" = [0.025, 0.04]\n'))
+    assert sorted(c["navigation"]["check_margin"] for c in configs) == [0.025, 0.04]
+    assert {c["navigation"]["horizon"] for c in configs} == {3.0}  # from the config's table
+    assert {c["navigation"]["margin"] for c in configs} == {0.03}
+    assert {c["columns"]["navigation.check_margin"] for c in configs} == {0.025, 0.04}
+    assert len({c["id"] for c in configs}) == 2
+    default = runs(_spec('fields = ["A"]'))[0]
+    assert default["navigation"] == NavParams().to_dict()
+
+
+@pytest.mark.parametrize("text, key", [
+    ('fields = ["A"]\n[vary]\n"navigation.colour" = [1.0]', "vary.navigation.colour"),
+    ('fields = ["A"]\n[vary]\n"navigation.check_margin" = [-1.0]', "navigation.check_margin"),
+    ('fields = ["A"]\n[set]\n"navigation.speed" = 0.02', "run key 'speed'"),
+])
+def test_navigation_errors_name_the_key(text, key):
+    with pytest.raises(SpecError) as exc:
+        _spec(text)
+    assert key in str(exc.value)
+
+
+def test_a_runs_navigation_parameters_drive_its_autonomy():
+    """The runner hands the run's own [navigation] to the autonomy: the local check runs at
+    navigation.rate, so two seconds of a goal drive at 10 Hz take half the check steps of 20 Hz."""
+    from console.sweep.runner import execute
+
+    configs = runs(_spec('fields = ["A"]\ndrive = "goal"\nduration = 2\n'
+                         '[vary]\n"navigation.rate" = [10.0, 20.0]\n'))
+    steps = {}
+    for cfg in configs:
+        record = execute(cfg)
+        assert "error" not in record, record.get("traceback")
+        steps[cfg["navigation"]["rate"]] = sum(record["summary"]["autonomy"]["check_steps"].values())
+    assert steps[20.0] > 30 and abs(steps[10.0] - steps[20.0] / 2) <= 2, steps
