@@ -49,18 +49,37 @@ def joint_velocity_held(A: np.ndarray, B: np.ndarray, grounded: np.ndarray,
     its limit is held there instead of the whole command being scaled to zero. For one mode:
     A (n−1, 3), B (n−1, n−1), grounded (n−1,), ẇ_d (3,), η (n−1,).
     """
+    u, ok = joint_velocity_held_batch(A[None], B[None], np.asarray(grounded)[None],
+                                      np.asarray(w_dot_d)[None], np.asarray(eta)[None], alpha,
+                                      np.asarray(held)[None])
+    return u[0] if ok[0] else None
+
+
+def joint_velocity_held_batch(A: np.ndarray, B: np.ndarray, grounded: np.ndarray,
+                              w_dot_d: np.ndarray, eta: np.ndarray, alpha: float,
+                              held: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`joint_velocity_held` for M candidates at once (the mode selection's prediction):
+    A (M, n−1, 3), B (M, n−1, n−1), grounded and held (M, n−1), ẇ_d (M, 3), η (M, n−1).
+    Returns u (M, n−1) (rad/s) and ok (M,): False where the free joints cannot carry the
+    head's motion (a grounded wheel's row has only held joints, or the residual is above
+    :data:`HELD_RESIDUAL`)."""
     free = ~np.asarray(held, dtype=bool)
     g = np.asarray(grounded, dtype=bool)
-    Bh = np.where(free[None, :], B, 0.0)
+    Bh = np.where(free[:, None, :], B, 0.0)
+    eta_f = np.where(free, eta, 0.0)
+    M = len(A)
+    u, ok = np.zeros((M, B.shape[-1])), np.ones(M, dtype=bool)
     try:
-        u = joint_velocity(A, Bh, g, w_dot_d, np.where(free, eta, 0.0), alpha)
-    except np.linalg.LinAlgError:  # a grounded wheel's row has only held joints in it
-        return None
-    rows = np.flatnonzero(g)
-    residual = A[rows] @ w_dot_d - Bh[rows] @ u
-    if not np.all(np.isfinite(u)) or np.max(np.abs(residual), initial=0.0) > HELD_RESIDUAL:
-        return None
-    return u
+        u = joint_velocity(A, Bh, g, w_dot_d, eta_f, alpha)
+    except np.linalg.LinAlgError:  # one singular system fails the batch: solve one by one
+        for k in range(M):
+            try:
+                u[k] = joint_velocity(A[k], Bh[k], g[k], w_dot_d[k], eta_f[k], alpha)
+            except np.linalg.LinAlgError:  # a grounded wheel's row has only held joints
+                ok[k] = False
+    residual = np.where(g, (A @ w_dot_d[..., None])[..., 0] - (Bh @ u[..., None])[..., 0], 0.0)
+    ok &= np.all(np.isfinite(u), axis=1) & (np.max(np.abs(residual), axis=1) <= HELD_RESIDUAL)
+    return u, ok
 
 
 def joint_velocity_pinv(A_tilde: np.ndarray, B_tilde: np.ndarray, w_dot_d: np.ndarray,

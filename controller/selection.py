@@ -14,9 +14,19 @@ the pitch joints have moved from the old mode's references to the candidate's
 both before and after the switch, and so does the prediction. A candidate is rejected when
 (7), the centre of gravity inside the polygon of those common wheels, fails at t_k or at a
 sample inside the lift window, when (8) fails at a later sample, when Ã loses full column
-rank (det(ÃᵀÃ) ≤ det_min) or when a predicted yaw angle leaves its limit. Ties break to
-the lower mode index; when no candidate is feasible the current mode stays (status
+rank (det(ÃᵀÃ) ≤ det_min) or when the law cannot keep a yaw angle within its limit. Ties
+break to the lower mode index; when no candidate is feasible the current mode stays (status
 NO_FEASIBLE_MODE).
+
+The yaw limit is predicted as the joint law executes it (:func:`controller.step.joint_step`):
+a joint that the law would move past its limit within a step is held, and the other joints
+carry the head's motion and the redundancy (:func:`~controller.joint_law.joint_velocity_held`);
+the candidate is rejected only when they cannot (the executed law would then scale the head's
+command down). Rejecting every candidate whose pure law (3) would pass a limit, as the paper's
+rule reads, left the controller in a mode it could not drive while other modes could: on a
+generated rubble field (``rubble-107``) joint 8 reached −π/2 at 38 s, every candidate was
+rejected at every t_k after it, the current mode stayed, and the head stood still for 160 s
+under a command of 0.04 m/s (docs/body.md).
 
 :func:`select_mode` runs all candidates at once as one batch; :func:`select_mode_reference`
 is the plain per-mode loop (explicit pseudo-inverse, scipy ConvexHull) that the tests and
@@ -33,7 +43,12 @@ from scipy.spatial import ConvexHull
 
 from .body import lift_duration, mode_clearances
 from .cost import evaluate, f_obstacle
-from .joint_law import joint_velocity, joint_velocity_pinv
+from .joint_law import (
+    HELD_RESIDUAL,
+    joint_velocity,
+    joint_velocity_held_batch,
+    joint_velocity_pinv,
+)
 from .kinematics import center_of_gravity, head_velocity_desired, link_angles, link_centers
 from .model import constraint_matrices, geometry, grounded_mask
 from .obstacles import ObstacleIndex
@@ -129,18 +144,66 @@ def select_mode(q: np.ndarray, cmd: tuple[float, float], current: frozenset[int]
         stable = inside_support(cog, points, support_mask(g_j))
         reason[(reason == 0) & ~stable] = np.where(lifting, 1, 2)[(reason == 0) & ~stable]
         reason[(reason == 0) & ~(terms.det > params.det_min)] = 3
-        reason[(reason == 0) & np.any(np.abs(Q[:, 3:]) > robot.yaw_limit, axis=1)] = 4
         integral += (0.5 if j == 0 or last else 1.0) * h * np.where(np.isfinite(terms.V), terms.V, 0.0)
         if last:
             break
         w_dot_d = head_velocity_desired(Q[:, 2], cmd[0], cmd[1])
         u = joint_velocity(geom.A, geom.B, g_j, w_dot_d, terms.eta, params.alpha)
+        u, carried = _hold_at_limits(u, Q[:, 3:], geom.A, geom.B, g_j, w_dot_d, terms.eta,
+                                     params.alpha, h, robot.yaw_limit, reason == 0)
+        reason[(reason == 0) & ~carried] = 4
         live = (reason == 0)[:, None]  # rejected candidates stop moving
         Q = Q + np.where(live, h * np.concatenate([w_dot_d, u], axis=1), 0.0)
 
     reasons = [codes.get(int(r)) for r in reason]
     costs = np.where(reason == 0, integral, np.nan)
     return _finish(modes, current, costs, reasons)
+
+
+def _passing(phi: np.ndarray, u: np.ndarray, h: float, limit: float) -> np.ndarray:
+    """Joints (bool, shape of φ) that a step h of u moves past the yaw limit, outward."""
+    nxt = phi + h * u
+    return (np.abs(nxt) > limit) & (np.abs(nxt) > np.abs(phi))
+
+
+def _hold_at_limits(u, phi, A, B, g, w_dot_d, eta, alpha: float, h: float, limit: float,
+                    live: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The prediction's law at the yaw limit, batched over M candidates (module docstring):
+    u (M, n−1) of eq. (3) with every joint that a step h would move past ``limit`` held, until
+    no other joint passes. Returns the law and (M,) whether it carries the head's motion
+    (False: the free joints cannot; the executed law would scale the command down)."""
+    held = np.zeros(u.shape, dtype=bool)
+    carried = np.ones(len(u), dtype=bool)
+    for _ in range(u.shape[1]):
+        passing = _passing(phi, u, h, limit) & ~held & (live & carried)[:, None]
+        rows = np.flatnonzero(passing.any(axis=1))
+        if not len(rows):
+            break
+        held[rows] |= passing[rows]
+        u_held, ok = joint_velocity_held_batch(A[rows], B[rows], g[rows], w_dot_d[rows],
+                                               eta[rows], alpha, held[rows])
+        u[rows[ok]] = u_held[ok]
+        carried[rows[~ok]] = False
+    return u, carried
+
+
+def _hold_at_limits_reference(u, qh, A_t, B_t, eta, w_dot_d, alpha: float, h: float,
+                              limit: float) -> np.ndarray | None:
+    """:func:`_hold_at_limits` for one candidate with the explicit pseudo-inverse (Ã, B̃ the
+    grounded rows); None when the free joints cannot carry the head."""
+    held = np.zeros(len(u), dtype=bool)
+    for _ in range(len(u)):
+        passing = _passing(qh[3:], u, h, limit) & ~held
+        if not passing.any():
+            return u
+        held |= passing
+        Bh = np.where(held[None, :], 0.0, B_t)
+        if np.linalg.matrix_rank(Bh) < len(Bh):  # the free columns lost B̃'s row rank
+            return None
+        u = joint_velocity_pinv(A_t, Bh, w_dot_d, np.where(held, 0.0, eta), alpha)
+        if not np.max(np.abs(A_t @ w_dot_d - Bh @ u), initial=0.0) <= HELD_RESIDUAL:
+            return None
+    return u
 
 
 def _point_in_hull(point: np.ndarray, pts: np.ndarray) -> bool:
@@ -202,8 +265,6 @@ def select_mode_reference(q, cmd, current, modes, obstacles, robot, params) -> S
                 why = UNSTABLE_SWITCH if lifting else UNSTABLE
             elif not det > params.det_min:
                 why = SINGULAR
-            elif np.any(np.abs(qh[3:]) > robot.yaw_limit):
-                why = JOINT_LIMIT
             if why:
                 break
             total += (0.5 if j in (0, params.steps) else 1.0) * h * V
@@ -212,6 +273,11 @@ def select_mode_reference(q, cmd, current, modes, obstacles, robot, params) -> S
             eta = evaluate(qh, g, obstacles, params, robot.l).eta
             w_dot_d = head_velocity_desired(qh[2], cmd[0], cmd[1])
             u = joint_velocity_pinv(A_t, B_t, w_dot_d, eta, params.alpha)
+            u = _hold_at_limits_reference(u, qh, A_t, B_t, eta, w_dot_d, params.alpha, h,
+                                          robot.yaw_limit)
+            if u is None:
+                why = JOINT_LIMIT
+                break
             qh = qh + h * np.concatenate([w_dot_d, u])
         reasons.append(why)
         if why is None:

@@ -120,3 +120,43 @@ def test_controller_switches_every_dT():
 def test_controller_rejects_too_short_robots():
     with pytest.raises(ValueError, match="n ≥ 4"):
         Controller(RobotParams(n=3))
+
+
+# rubble-107 (a generated field, seed 0, goal drive) at 50 s: joint 8 at its limit −π/2, links
+# 7 and 8 lifted, the head asked for 0.042 m/s turning left (docs/body.md, "A joint at its limit").
+Q_AT_LIMIT = np.array([-0.5255, 0.209, 7.5069, -0.2086, -0.1841, -0.2056, -0.1657, -0.1197,
+                       1.3729, -0.0675, -np.pi / 2])
+CMD_AT_LIMIT = (0.042, 0.099)
+OBSTACLE_AT_LIMIT = np.array([[-0.107, 0.823], [-0.082, 0.823]])  # beside link 9, the map's
+
+
+def test_a_joint_at_its_limit_is_predicted_held_as_the_law_holds_it():
+    """The prediction holds a joint the law would move past its limit, as the executed law
+    does: a mode whose other joints carry the head stays feasible. Rejecting every mode whose
+    pure law passes the limit left all seven rejected here, and the controller kept a mode in
+    which the head could not move."""
+    modes = reduced_modes(9)
+    obstacles = ObstacleIndex(OBSTACLE_AT_LIMIT)
+    sel = compare(Q_AT_LIMIT, CMD_AT_LIMIT, frozenset({7, 8}), modes, obstacles)
+    assert sel.status is Status.OK and JOINT_LIMIT in sel.reasons
+    from controller.step import joint_step
+    res = joint_step(Q_AT_LIMIT, sel.lifted, CMD_AT_LIMIT, obstacles, ROBOT,
+                     ControllerParams(), 0.01)
+    assert res.scale == pytest.approx(1.0)  # the head's command is carried in full
+    assert res.u[7] >= 0.0  # and joint 8 does not pass −π/2
+
+
+def test_the_controller_drives_the_head_out_of_a_joint_at_its_limit():
+    """Closed loop from the stuck state (ẇ = s·ẇ_d with the executed scale s): over 3 s the
+    head is carried at full speed, and no joint passes its limit."""
+    from controller.kinematics import head_velocity_desired
+    ctrl = Controller(ROBOT, ControllerParams())
+    ctrl.lifted = frozenset({7, 8})
+    q, scales, obstacles = Q_AT_LIMIT.copy(), [], ObstacleIndex(OBSTACLE_AT_LIMIT)
+    for k in range(300):
+        res, _ = ctrl.step(k * 0.01, q, CMD_AT_LIMIT, obstacles, 0.01)
+        scales.append(res.scale)
+        w = res.scale * head_velocity_desired(q[2], *CMD_AT_LIMIT)
+        q = q + 0.01 * np.concatenate([w, res.u])
+        assert np.all(np.abs(q[3:]) <= ROBOT.yaw_limit + 1e-9)
+    assert np.mean(scales) > 0.95, np.mean(scales)
