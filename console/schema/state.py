@@ -203,7 +203,7 @@ class AutonomyView(_Model):
     running: bool = False
     """True while the autonomy drives the robot this tick."""
     reason: str | None = None
-    """Why it stopped or is paused: goal_reached, no_path, blocked, explored, stale,
+    """Why it stopped or is paused: goal_reached, no_path, blocked, explored, stuck, stale,
     overridden, released, e_stop, fault, cancelled, reset."""
     message: str = ""
     goal: list[float] | None = None

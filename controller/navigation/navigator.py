@@ -36,7 +36,8 @@ IDLE, PLANNING, DRIVING, WAITING, PAUSED, STOPPED = (
     "idle", "planning", "driving", "blocked", "paused", "stopped")
 """Navigator states (``WAITING``: the local check finds no move; it waits, up to
 ``blocked_timeout``)."""
-GOAL_REACHED, NO_PATH, BLOCKED_REASON, EXPLORED = "goal_reached", "no_path", "blocked", "explored"
+GOAL_REACHED, NO_PATH, BLOCKED_REASON, EXPLORED, STUCK = (
+    "goal_reached", "no_path", "blocked", "explored", "stuck")
 """Reasons the navigator itself stops for (the console adds stale, overridden, released,
 e_stop, fault)."""
 
@@ -59,6 +60,19 @@ def _inline(fn: Callable, *args: Any) -> _Done:
 
 
 @dataclass
+class _Progress:
+    """The stuck watch: since when (s) the head has stayed within ``stuck_distance`` of
+    ``xy`` (m, map), and how far it was asked to go since (m)."""
+
+    since: float
+    xy: np.ndarray
+    last: float
+    """When (s) the last forward command ``v_t`` (m/s) was sent."""
+    v_t: float
+    asked: float
+
+
+@dataclass
 class NavReport:
     """What the navigator is doing, for the console and the recording (map frame, SI)."""
 
@@ -66,7 +80,7 @@ class NavReport:
     """"goal", "explore", "path" or None."""
     state: str = IDLE
     reason: str | None = None
-    """Why it stopped (or waits): goal_reached, no_path, blocked, explored, or the console's
+    """Why it stopped (or waits): goal_reached, no_path, blocked, explored, stuck, or the console's
     stale, overridden, released, e_stop, fault."""
     message: str = ""
     goal: np.ndarray | None = None
@@ -110,6 +124,7 @@ class Navigator:
         self._visited: list[np.ndarray] = []
         self._blocked_since: float | None = None
         self._stalled_since: float | None = None
+        self._progress: _Progress | None = None
         self._paused_from = DRIVING
         self._body: np.ndarray | None = None
         self.low = LowObstacles()
@@ -172,7 +187,7 @@ class Navigator:
             if self.report.state != PAUSED:
                 self._paused_from = self.report.state
             self.report.state, self.report.reason, self.report.message = PAUSED, reason, message
-        self._blocked_since = None
+        self._blocked_since, self._progress = None, None
 
     def _new_task(self, task: str, goal: np.ndarray | None) -> None:
         self.report = NavReport(task=task, state=PLANNING, goal=goal,
@@ -180,7 +195,7 @@ class Navigator:
                                 replans=0, mapped_area=self.report.mapped_area)
         self._pilot, self._future, self._target = None, None, goal
         self._plan_map_version, self._blocked_since = None, None
-        self._stalled_since = None
+        self._stalled_since, self._progress = None, None
 
     # -- the step --------------------------------------------------------------------------
     def update(self, t: float, w: np.ndarray, points: np.ndarray, map_input: MapInput | None,
@@ -258,6 +273,7 @@ class Navigator:
                           tree=tree)
         rep.check = res
         if res.verdict == BLOCKED:
+            self._progress = None
             if self._blocked_since is None:
                 self._blocked_since = t
                 if rep.task != "path" and self._future is None:
@@ -279,8 +295,32 @@ class Navigator:
                     self._request(w, replan=True)
         else:
             self._stalled_since = None
+        if self._stuck(t, w, res.v_t):
+            return 0.0, 0.0
         rep.state, rep.reason, rep.message = DRIVING, None, ""
         return res.v_t, res.v_r
+
+    def _stuck(self, t: float, w: np.ndarray, v_t: float) -> bool:
+        """Watch that the head follows the forward commands it is given (``stuck_timeout``):
+        stop with STUCK when it has not, and say so. Any step without a forward command
+        (waiting, turning on the spot, paused) starts the watch again."""
+        p = self.params
+        if p.stuck_timeout <= 0.0 or v_t <= 0.0:
+            self._progress = None
+            return False
+        g = self._progress
+        if g is None or np.linalg.norm(w[:2] - g.xy) >= p.stuck_distance:
+            self._progress = _Progress(t, w[:2].copy(), t, v_t, 0.0)
+            return False
+        g.asked += g.v_t * (t - g.last)  # the last command was held until now
+        g.last, g.v_t = t, v_t
+        if t - g.since >= p.stuck_timeout and g.asked >= 2.0 * p.stuck_distance:
+            moved = float(np.linalg.norm(w[:2] - g.xy))
+            self.stop(STUCK, f"the head moved {moved:.3f} m in {t - g.since:.0f} s while asked "
+                      f"for {g.asked:.2f} m: the body does not follow (see the controller's "
+                      "status)")
+            return True
+        return False
 
     # -- planning --------------------------------------------------------------------------
     def _request(self, w: np.ndarray, replan: bool = False) -> None:

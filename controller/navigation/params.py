@@ -96,6 +96,13 @@ class NavParams:
     """Candidate turn rates, evenly from −v_r_max to v_r_max (odd keeps v_r = 0)."""
     blocked_timeout: float = _param(5.0, "s", 0.0, 120.0, label="blocked timeout")
     """Autonomy stops with 'blocked' after the head had no admissible move this long."""
+    stuck_timeout: float = _param(10.0, "s", 0.0, 600.0, label="stuck timeout")
+    """Autonomy stops with 'stuck' when, for this long, it has asked the head to move forward
+    and the head's estimate has moved less than ``stuck_distance`` although it was asked to go
+    at least twice as far: the body does not follow the command (the controller's status says
+    why: a joint held at its limit, no feasible mode, a singular shape). 0 turns it off."""
+    stuck_distance: float = _param(0.05, "m", 0.005, 1.0, label="stuck distance")
+    """How far (m) the head must move within ``stuck_timeout`` to count as following."""
 
     # -- exploration (controller/navigation/planner.py: plan_to_frontier) -----------------
     frontier_min_size: float = _param(0.1, "m", 0.0, 2.0, label="frontier min length")

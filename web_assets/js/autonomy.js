@@ -11,6 +11,7 @@ const PLAN = "#9628c8";
 const VERDICT = {clear: "#00aa50", steered: "#e6a000", blocked: "#dc0000"};
 const REASONS = {
   goal_reached: "goal reached", no_path: "no path", blocked: "blocked", explored: "explored",
+  stuck: "stuck: the body does not follow",
   stale: "stale heartbeat", overridden: "overridden by the joystick", released: "enable released",
   e_stop: "E-stop", fault: "robot halted", cancelled: "stopped", reset: "field reset",
 };

@@ -736,3 +736,36 @@ def test_the_check_keeps_the_low_points_read_from_near():
     clr = arc_clearance(w, (nav.report.check.v_t, nav.report.check.v_r), ahead)
     assert clr >= p.check_margin - 1e-9
 
+
+
+def test_a_head_that_does_not_follow_stops_the_task_as_stuck():
+    """The check lets the head drive, but its estimate does not move (on rubble-107 the
+    controller held the head still for 160 s at a joint limit while the autonomy kept driving):
+    after ``stuck_timeout`` of forward commands with under ``stuck_distance`` of motion the
+    task stops with the reason ``stuck``. A head that moves as asked never trips it, and a
+    head that waits in between starts the watch again."""
+    m = corridor_map()
+    p = NavParams(plan_resolution=RES, stuck_timeout=10.0, stuck_distance=0.05)
+    nav = Navigator(L, HW, p)
+    nav.start_goal((5.5, 1.0))
+    w, t = np.array([0.5, 1.0, np.pi]), 0.0
+    while nav.report.state != "stopped" and t < 20.0:
+        nav.update(t, w, np.zeros((0, 2)), m)
+        t += 0.05
+    assert nav.report.reason == "stuck", nav.report
+    assert 10.0 <= t <= 10.2 and "moved 0.000 m" in nav.report.message, (t, nav.report.message)
+
+    nav = Navigator(L, HW, p)  # the same 20 s, the head following at 80 % of the command
+    nav.start_goal((5.5, 1.0))
+    w, t = np.array([0.5, 1.0, np.pi]), 0.0
+    while t < 20.0:
+        v_t, _ = nav.update(t, w, np.zeros((0, 2)), m)
+        w = w + np.array([0.8 * v_t * 0.05, 0.0, 0.0])
+        t += 0.05
+    assert nav.report.state == "driving", nav.report
+
+    nav = Navigator(L, HW, NavParams(plan_resolution=RES, stuck_timeout=0.0))  # off
+    nav.start_goal((5.5, 1.0))
+    for k in range(400):
+        nav.update(0.05 * k, np.array([0.5, 1.0, np.pi]), np.zeros((0, 2)), m)
+    assert nav.report.state == "driving"
