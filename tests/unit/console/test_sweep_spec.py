@@ -76,6 +76,9 @@ def test_listed_points_are_crossed_with_vary():
     ('fields = ["A"]\n[set]\ndrive = "teleop"', "set.drive"),
     ('fields = ["A"]\n[vary]\ndrive = ["goal", "Goal"]', "vary.drive[1]"),
     ('fields = ["A"]\n[[points]]\n[[points]]\ndrive = "autopilot "', "points[1].drive"),
+    ('fields = ["A"]\n[vary]\n"navigation.colour" = [1.0]', "vary.navigation.colour"),
+    ('fields = ["A"]\n[vary]\n"navigation.check_margin" = [-1.0]', "navigation.check_margin"),
+    ('fields = ["A"]\n[set]\n"navigation.speed" = 0.02', "run key 'speed'"),
 ])
 def test_errors_name_the_key(text, key):
     with pytest.raises(SpecError) as exc:
@@ -141,17 +144,6 @@ def test_navigation_keys_reach_the_run(tmp_path):
     assert len({c["id"] for c in configs}) == 2
     default = runs(_spec('fields = ["A"]'))[0]
     assert default["navigation"] == NavParams().to_dict()
-
-
-@pytest.mark.parametrize("text, key", [
-    ('fields = ["A"]\n[vary]\n"navigation.colour" = [1.0]', "vary.navigation.colour"),
-    ('fields = ["A"]\n[vary]\n"navigation.check_margin" = [-1.0]', "navigation.check_margin"),
-    ('fields = ["A"]\n[set]\n"navigation.speed" = 0.02', "run key 'speed'"),
-])
-def test_navigation_errors_name_the_key(text, key):
-    with pytest.raises(SpecError) as exc:
-        _spec(text)
-    assert key in str(exc.value)
 
 
 def test_a_runs_navigation_parameters_drive_its_autonomy():
