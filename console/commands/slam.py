@@ -115,12 +115,16 @@ def run(records, config, use_odometry: bool, progress=None, loop=None):
     """SLAM over log records; returns (times (N,), poses (N, 3), processor).
 
     With a loop closer ``loop`` (``make_loop_closer``) every scan is also one of its nodes,
-    and the poses returned are the graph's after a final solve.
+    and the poses returned are the graph's after a final solve. With ``gap_defer`` the run
+    goes through ``DeferredGapSlam`` (scan only, no loop closer): the poses returned are its
+    kept hypothesis's, and the processor returned is that hypothesis's.
     """
     import numpy as np
 
     from controller.slam import SlamProcessor, relative
 
+    if config.gap_defer:
+        return _run_deferred(records, config, use_odometry, progress, loop)
     proc = SlamProcessor(config)
     times = np.empty(len(records))
     poses = np.empty((len(records), 3))
@@ -141,6 +145,33 @@ def run(records, config, use_odometry: bool, progress=None, loop=None):
         loop.optimize()
         poses = loop.global_poses()
     return times, poses, proc
+
+
+def _run_deferred(records, config, use_odometry: bool, progress=None, loop=None):
+    """``run`` with the gap search's unclear decisions deferred (``controller.slam.deferred``):
+    (times (N,), poses (N, 3), the kept hypothesis's processor, the ``DeferredGapSlam``)."""
+    import numpy as np
+
+    from controller.slam.deferred import DeferredGapSlam
+
+    if use_odometry or loop is not None:
+        raise SystemExit("slam: --set gap_defer=1 is scan only: not with --odometry or "
+                         "--loop-closure")
+    slam = DeferredGapSlam(config)
+    for k, rec in enumerate(records):
+        slam.update(rec.scan)
+        if progress is not None:
+            progress(k + 1, len(records))
+    times = np.array([rec.timestamp for rec in records])
+    return times, slam.poses, slam.processor, slam
+
+
+def defer_summary(slam) -> str:
+    """One line: the deferred decisions' forks, how many a runner-up won, their CPU."""
+    return (f"deferred gap decisions: {slam.forks} forks ({slam.switched} kept a runner-up), "
+            f"fork copies{_cpu(slam.fork_seconds).replace(' a search', ' a fork')}; "
+            f"{len(slam.gap_seconds)} gap searches in all branches"
+            f"{_cpu(slam.gap_seconds)}")
 
 
 def _cpu(seconds: list[float]) -> str:
@@ -230,7 +261,7 @@ def main(args: argparse.Namespace) -> int:
             log(f"slam: {k}/{n} scans, {time.perf_counter() - t0:.1f} s")
 
     loop = make_loop_closer(config, build_loop_config(args)) if args.loop_closure else None
-    times, poses, proc = run(records, config, args.odometry, progress, loop)
+    times, poses, proc, *deferred = run(records, config, args.odometry, progress, loop)
     elapsed = time.perf_counter() - t0
     cpu = time.process_time() - c0
     st = proc.stats
@@ -247,6 +278,8 @@ def main(args: argparse.Namespace) -> int:
           f"match){_cpu(proc.search_seconds)}")
     if loop is not None:
         print(loop_summary(loop))
+    if deferred:
+        print(defer_summary(deferred[0]))
     if args.out:
         np.savetxt(args.out, np.column_stack((times, poses)), fmt="%.6f")
         log(f"slam: trajectory -> {args.out}")

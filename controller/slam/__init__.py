@@ -2,11 +2,12 @@
 
 Modules, one job each: ``grid`` (log-odds cell rules, multi-resolution grids, ray casting),
 ``interp`` (bilinear occupancy and gradient), ``matcher`` (Gauss–Newton, coarse to fine),
-``processor`` (``SlamProcessor.update(scan, pose_hint)``) with ``config`` (``SlamConfig``),
+``scan`` (``LaserScan`` and its beam filter), ``processor``
+(``SlamProcessor.update(scan, pose_hint)``) with ``config`` (``SlamConfig``),
 ``se2`` (pose algebra); beyond the Gauss–Newton basin: ``extrapolator`` (the guess and window
 without a prior), ``correlative`` and ``branch_bound`` (window searches), ``recovery`` (the gap
-and recovery searches' decisions); ``logs`` (log readers, the only file
-I/O), ``metrics`` (the Freiburg relation error); loop closure behind the matcher:
+and recovery searches' decisions), ``deferred`` (unclear gap decisions kept as hypotheses);
+``logs`` (log readers, the only file I/O), ``metrics`` (the Freiburg relation error); loop closure behind the matcher:
 ``submaps``, ``pose_graph``, ``loop_closure`` (``LoopCloser``; docs/slam.md, "Loop closure").
 """
 

@@ -81,6 +81,19 @@ class SlamConfig:
         the prior's 2σ box (±2σ_xy, ±2σ_θ within the window: each axis's 95 % interval), the
         rest from the whole window, so a look-alike outside the box cannot take them all
         (0 = off; needs the prior; docs/slam.md, "Gaps", item 9).
+    gap_defer : a gap search whose decision is not clear keeps its runners-up as hypotheses,
+        each in its own copy of the processor (map included), runs them all on for
+        ``gap_defer_scans`` scans and keeps the one whose summed ``recovery.gap_score`` is
+        lowest (``deferred.py``; the CLI's ``--every K`` runs only; docs/slam.md, "A way
+        back from a wrong match"). Off by default.
+    gap_defer_margin : not clear: a runner-up's ``gap_score`` within this of the best's
+        (−2 log of likelihood × prior, no unit). 400: on the forced bench every decision
+        miss of MIT every 8th (the right pose offered and ranked second) had a margin of at
+        most 378, and 12–14 % of the searches fork at it (docs/slam.md).
+    gap_defer_scans : scans after the fork's own over which the hypotheses' costs are summed.
+    gap_defer_branches : hypotheses at most, the first decision included (≥ 2 to defer).
+    gap_defer_common_map : score every hypothesis of a fork on the map before the fork (its
+        coarse levels), not on its own map, which holds its own scans since the fork.
     refine : after the grid match, refine the pose point-to-line against the end points of
         the last ``refine_scans`` scans in the map frame (``refine.py``; docs/slam.md, "Local
         refinement"); with a motion prior it is part of the refinement's cost, and the
@@ -143,6 +156,11 @@ class SlamConfig:
     gap_see_through: bool = True
     gap_search_prior: bool = False
     gap_gate_candidates: int = 0
+    gap_defer: bool = False
+    gap_defer_margin: float = 400.0
+    gap_defer_scans: int = 1
+    gap_defer_branches: int = 3
+    gap_defer_common_map: bool = False
     refine: bool = False
     refine_scans: int = 3
     refine_keyframes: bool = False

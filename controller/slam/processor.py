@@ -29,73 +29,16 @@ import numpy as np
 
 from ..kinematics import wrap_angle
 from .config import SlamConfig
-from .extrapolator import PoseExtrapolator
+from .extrapolator import PoseExtrapolator, Prediction
 from .grid import LogOddsRules, MultiResolutionMap
 from .matcher import MatchResult, match
-from .recovery import SearchSettings, gap_search, recover, scan_fit
+from .recovery import SearchOutcome, SearchSettings, gap_score, gap_search, recover, scan_fit
 from .refine import LocalPoints, refine
+from .scan import BeamStats, LaserScan, valid_beams
 from .se2 import compose
 
-
-@dataclass(frozen=True)
-class LaserScan:
-    """One planar scan in the laser frame.
-
-    ranges : shape (N,), m (NaN / inf / 0 allowed: they are dropped and counted).
-    angles : shape (N,), rad, beam directions in the laser frame (x forward, CCW positive).
-    range_max : sensor's maximum range in m; readings at or beyond it are "no return".
-    timestamp : s, the log's own timestamp.
-    """
-
-    ranges: np.ndarray
-    angles: np.ndarray
-    range_max: float = np.inf
-    timestamp: float = 0.0
-
-
-@dataclass
-class BeamStats:
-    """How many beams of a scan were used and why the others were dropped."""
-
-    total: int = 0
-    nan: int = 0
-    inf: int = 0
-    zero: int = 0
-    too_short: int = 0
-    too_long: int = 0
-    used: int = 0
-
-    @property
-    def dropped(self) -> int:
-        return self.total - self.used
-
-    def __iadd__(self, other: BeamStats) -> BeamStats:
-        for k in ("total", "nan", "inf", "zero", "too_short", "too_long", "used"):
-            setattr(self, k, getattr(self, k) + getattr(other, k))
-        return self
-
-
-def valid_beams(ranges: np.ndarray, min_dist: float, max_dist: float
-                ) -> tuple[np.ndarray, BeamStats]:
-    """Mask of usable beams and the counts of each drop reason (each beam counted once).
-
-    A beam is dropped when NaN, ±inf, exactly zero (the usual "no return" code), shorter than
-    ``min_dist`` m, or at/beyond ``max_dist`` m.
-    """
-    r = np.asarray(ranges, dtype=float)
-    is_nan = np.isnan(r)
-    is_inf = np.isinf(r)
-    fin = ~(is_nan | is_inf)
-    rf = np.where(fin, r, 0.0)
-    is_zero = fin & (rf == 0.0)
-    rest = fin & ~is_zero
-    short = rest & (rf < min_dist)
-    long_ = rest & (rf >= max_dist)
-    ok = rest & ~short & ~long_
-    stats = BeamStats(total=int(r.size), nan=int(is_nan.sum()), inf=int(is_inf.sum()),
-                      zero=int(is_zero.sum()), too_short=int(short.sum()),
-                      too_long=int(long_.sum()), used=int(ok.sum()))
-    return ok, stats
+__all__ = ["BeamStats", "Degeneracy", "LaserScan", "PendingScan", "SlamProcessor", "SlamResult",
+           "valid_beams", "wrap_angle"]
 
 
 @dataclass(frozen=True)
@@ -118,6 +61,9 @@ class SlamResult:
     covariance : (3, 3) covariance of the pose, scan and prior fused in information form.
     degenerate : the scan's least-constrained direction.
     searched, recovered : the correlative search ran / replaced the plain match.
+    gap_cost : with ``gap_defer``, the gap search's rule (``recovery.gap_score``, −2 log of
+        scan likelihood × prior) at the committed pose on the map before the scan; None
+        without an extrapolated prediction with a covariance.
     """
 
     pose_world: np.ndarray
@@ -130,6 +76,32 @@ class SlamResult:
     degenerate: Degeneracy | None = None
     searched: bool = False
     recovered: bool = False
+    gap_cost: float | None = None
+
+
+@dataclass(frozen=True)
+class PendingScan:
+    """A scan ``SlamProcessor.prepare`` matched and ``commit`` has not yet committed.
+
+    timestamp : s. points_base : (N, 2) valid end points, base frame, m. stats : their counts.
+    guess : (3,) the initial guess (x m, y m, θ rad, map frame).
+    prediction : the extrapolator's prediction when it gave the guess, else None.
+    gap : the gap search ran.
+    prior_cov, prior_inv : (3, 3) the motion prior's covariance and its inverse, or None.
+    result : the match (the gap search's choice), None on the first scan.
+    ranked : the gap search's hypotheses, (``gap_score``, match) lowest first (() without it).
+    """
+
+    timestamp: float
+    points_base: np.ndarray
+    stats: BeamStats
+    guess: np.ndarray
+    prediction: Prediction | None
+    gap: bool
+    prior_cov: np.ndarray | None
+    prior_inv: np.ndarray | None
+    result: MatchResult | None
+    ranked: tuple = ()
 
 
 @dataclass
@@ -199,12 +171,22 @@ class SlamProcessor:
         (x m, y m, θ rad) and ``delta_cov`` its covariance (3×3): the motion prior. With a
         prior the match minimises scan and prior together in information form; without
         ``delta_cov`` the prior's covariance comes from ``prior_sigma_*`` (if set).
+        ``update`` is ``commit(prepare(...))``: the two halves let a deferred decision
+        (``deferred.py``) commit another of the gap search's hypotheses in a copy.
         """
+        return self.commit(self.prepare(scan, pose_hint, delta_base, delta_cov))
+
+    def prepare(self, scan: LaserScan, pose_hint: np.ndarray | None = None,
+                delta_base: np.ndarray | None = None,
+                delta_cov: np.ndarray | None = None) -> PendingScan:
+        """Steps 1–3 up to the gap search (module docstring): the scan matched against the map,
+        nothing of it committed (the pose, the extrapolator and the map are unchanged; only
+        the counters move). ``commit`` finishes it."""
         cfg = self.config
         points_base, stats = self.scan_points_base(scan)
         self.stats += stats
         self.n_scans += 1
-        predicted, gap = False, None
+        predicted, gap, pred = False, None, None
         if pose_hint is not None:
             guess = np.asarray(pose_hint, dtype=float)
         elif delta_base is not None:
@@ -222,38 +204,54 @@ class SlamProcessor:
         # matcher cost Σ(1 − M)² + σ_M² eᵀ Σ_p⁻¹ e  ⇔  Σ(1 − M)²/σ_M² + eᵀ Σ_p⁻¹ e
         prior_inv = None if prior_cov is None else np.linalg.inv(prior_cov)
         prior_info = None if prior_inv is None else cfg.scan_sigma ** 2 * prior_inv
-        result, fit, searched, recovered = None, None, False, False
-        if self._last_update_pose is None:
-            pose = guess.copy()
-        else:
+        result, ranked = None, ()
+        if self._last_update_pose is not None:
             result = match(self.map, guess, points_base, cfg.coarse_steps, cfg.fine_steps,
                            cfg.search_half_width, cfg.search_step, None,
                            (self.pose_world,) if (cfg.restart_from_last and predicted) else (),
                            prior_info=prior_info, decide_all_levels=gap is not None)
             if gap is not None and len(points_base) >= 10:
-                result, _ = self._timed(gap_search, guess, points_base, gap.window_xy,
-                                        gap.window_theta, result, gap=True,
-                                        prior_cov=gap.covariance,
-                                        scan_sigma=cfg.scan_sigma,
-                                        rays_origin=self._laser[:2] if cfg.gap_see_through
-                                        else None)
+                out = self._timed(gap_search, guess, points_base, gap.window_xy,
+                                  gap.window_theta, result, gap=True,
+                                  prior_cov=gap.covariance, scan_sigma=cfg.scan_sigma,
+                                  rays_origin=self.rays_origin())
+                result, ranked = out.match, out.ranked
+        return PendingScan(scan.timestamp, points_base, stats, guess, pred, gap is not None,
+                           prior_cov, prior_inv, result, ranked)
+
+    def commit(self, pending: PendingScan, choice: MatchResult | None = None) -> SlamResult:
+        """Step 3's fit test and recovery, the refinement, and step 4 for a ``prepare``d scan,
+        with its match or ``choice`` (another of its gap search's hypotheses) as the pose."""
+        cfg = self.config
+        points_base, guess, gap = pending.points_base, pending.guess, pending.gap
+        result = pending.result if choice is None else choice
+        fit, searched, recovered = None, False, False
+        if result is None:
+            pose = guess.copy()
+        else:
             fit = self.fit(result.pose_world, points_base)
             if cfg.recovery and fit < cfg.fit_min and len(points_base) >= 10:
                 searched = True
-                result, recovered = self._timed(
-                    recover, guess, points_base, cfg.recovery_window_xy,
-                    np.deg2rad(cfg.recovery_window_theta_deg), result,
-                    all_levels=gap is not None)
+                out = self._timed(recover, guess, points_base, cfg.recovery_window_xy,
+                                  np.deg2rad(cfg.recovery_window_theta_deg), result,
+                                  all_levels=gap)
+                result, recovered = out.match, out.replaced
                 fit = self.fit(result.pose_world, points_base)
-            pose = result.pose_world
+            pose = result.pose_world.copy()
             if self.local_points is not None:
-                pose = self._refine(result, points_base, guess, prior_inv)
+                pose = self._refine(result, points_base, guess, pending.prior_inv)
         info = cov = degenerate = None
         if result is not None:
-            info, cov, degenerate, eig = self._fuse(result, prior_inv)
-            if prior_cov is not None and cfg.degenerate_ratio > 0 and not recovered:
+            info, cov, degenerate, eig = self._fuse(result, pending.prior_inv)
+            if pending.prior_cov is not None and cfg.degenerate_ratio > 0 and not recovered:
                 pose = self._remap(pose, guess, eig)
-        self.extrapolator.add(scan.timestamp, pose)
+        gap_cost = None
+        pred = pending.prediction
+        if cfg.gap_defer and result is not None and pred is not None \
+                and pred.covariance is not None:  # before the scan enters the map
+            gap_cost = gap_score(self.map, pose, points_base, pred.pose_world, pred.covariance,
+                                 cfg.scan_sigma, self.rays_origin(), cfg.recovery_points)
+        self.extrapolator.add(pending.timestamp, pose)
         self.pose_world = pose
 
         updated = False
@@ -262,9 +260,14 @@ class SlamProcessor:
             updated = True
         if self.local_points is not None and (updated or not cfg.refine_keyframes):
             self.local_points.add(pose, points_base)
-        self.last = SlamResult(pose.copy(), stats, updated, result, fit, info, cov, degenerate,
-                               searched, recovered)
+        self.last = SlamResult(pose.copy(), pending.stats, updated, result, fit, info, cov,
+                               degenerate, searched, recovered, gap_cost)
         return self.last
+
+    def rays_origin(self) -> np.ndarray | None:
+        """The laser's position in the base frame (m) for the see-through residual, or None
+        when ``gap_see_through`` is off."""
+        return self._laser[:2] if self.config.gap_see_through else None
 
     def _refine(self, result: MatchResult, points_base: np.ndarray, guess: np.ndarray,
                 prior_inv: np.ndarray | None) -> np.ndarray:
@@ -355,26 +358,32 @@ class SlamProcessor:
         """Fraction of the end points on occupied cells (M > 0.5) of the finest level."""
         return scan_fit(self.map.levels[0], pose_world, points_base)
 
+    def reach(self, points_base: np.ndarray) -> tuple[float, float]:
+        """What the plain match reaches from its start (m, rad): one cell c of the coarsest
+        level in x and y; in θ the heading search's half width, or c / d₉₀ if larger (the
+        turn that moves the 90th-percentile end point by one coarse cell; without end
+        points only the heading search's)."""
+        c = self.map.levels[-1].resolution
+        if len(points_base) == 0:
+            return c, self.config.search_half_width
+        d90 = float(np.percentile(np.hypot(points_base[:, 0], points_base[:, 1]), 90))
+        return c, max(self.config.search_half_width, c / max(d90, c))
+
     def _beyond_reach(self, window_xy: float, window_theta: float,
                       points_base: np.ndarray) -> bool:
-        """The extrapolator's window exceeds the plain match's reach: one cell c of the coarsest
-        level in x and y; in θ the heading search's half width, or c / d₉₀ without it (the
-        turn that moves the 90th-percentile end point by one coarse cell)."""
-        cfg = self.config
-        c = self.map.levels[-1].resolution
-        if window_xy > c:
+        """The extrapolator's window exceeds the plain match's reach (``reach``)."""
+        reach_xy, reach_theta = self.reach(points_base)
+        if window_xy > reach_xy:
             return True
         if len(points_base) == 0:
             return False
-        d90 = float(np.percentile(np.hypot(points_base[:, 0], points_base[:, 1]), 90))
-        return bool(window_theta > max(cfg.search_half_width, c / max(d90, c)))
+        return bool(window_theta > reach_theta)
 
     def _timed(self, search, guess: np.ndarray, points_base: np.ndarray, window_xy: float,
                window_theta: float, plain: MatchResult, gap: bool = False, **kw
-               ) -> tuple[MatchResult, bool]:
+               ) -> SearchOutcome:
         """Run ``recovery.gap_search`` (``gap``) or ``recovery.recover`` with this map and
-        settings, count it and its CPU time; returns the chosen match and whether it replaced
-        the plain one."""
+        settings, count it and its CPU time; returns its outcome."""
         cfg = self.config
         settings = SearchSettings(cfg.gap_level if gap else cfg.recovery_level,
                                   cfg.gap_candidates if gap else cfg.recovery_candidates,
@@ -387,17 +396,16 @@ class SlamProcessor:
         t0 = time.process_time()
         out = search(self.map, guess, points_base, window_xy, window_theta, plain, settings,
                      **kw)
-        chosen, replaced = out.match, out.replaced
         if gap:
             self.n_gap_searches += 1
             self.n_gap_cut += int(not out.complete)
-            self.n_gap_replaced += int(replaced)
+            self.n_gap_replaced += int(out.replaced)
             self.gap_seconds.append(time.process_time() - t0)
-            return chosen, replaced
+            return out
         self.n_searches += 1
-        self.n_recovered += int(replaced)
+        self.n_recovered += int(out.replaced)
         self.search_seconds.append(time.process_time() - t0)
-        return chosen, replaced
+        return out
 
     def integrate(self, pose_world: np.ndarray, points_base: np.ndarray) -> None:
         """Ray-cast end points (base frame, m) seen from ``pose_world`` into the map."""

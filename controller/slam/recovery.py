@@ -80,11 +80,15 @@ class SearchSettings:
 @dataclass(frozen=True)
 class SearchOutcome:
     """What a search gave: the chosen ``match``, whether a candidate ``replaced`` the plain
-    match, and whether the window search was ``complete`` (False: its node budget cut it)."""
+    match, and whether the window search was ``complete`` (False: its node budget cut it).
+    ``ranked`` (the gap search only): every hypothesis it scored, the plain match and each
+    refined candidate, as (``gap_score``, match) pairs, lowest first (``ranked[0]`` is
+    ``match``): what a deferred decision keeps (``deferred.py``)."""
 
     match: MatchResult
     replaced: bool
     complete: bool = True
+    ranked: tuple[tuple[float, MatchResult], ...] = ()
 
 
 def _candidates(grid_map: MultiResolutionMap, centre: np.ndarray,
@@ -124,8 +128,7 @@ def gap_search(grid_map: MultiResolutionMap, centre: np.ndarray,
         return gap_score(grid_map, pose, points_base, centre, prior_cov, scan_sigma,
                          rays_origin, s.points)
 
-    best, best_cost = plain, score(plain.pose_world)
-    replaced = False
+    scored = [(score(plain.pose_world), plain)]
     prior = None
     if s.search_prior and prior_cov is not None:
         prior = SearchPrior.from_covariance(prior_cov, scan_sigma, len(points_base), s.points)
@@ -143,10 +146,12 @@ def gap_search(grid_map: MultiResolutionMap, centre: np.ndarray,
         found, complete = found + more, complete and done
     for pose, H, sc, steps, _ in found:
         cost = score(pose)
-        if cost < best_cost:
-            pose[2] = wrap_angle(pose[2])
-            best, best_cost, replaced = MatchResult(pose, H, sc, steps), cost, True
-    return SearchOutcome(best, replaced, complete)
+        pose[2] = wrap_angle(pose[2])
+        scored.append((cost, MatchResult(pose, H, sc, steps)))
+    # stable: among equal costs the earliest (the plain match, then the search's order) wins,
+    # as the strict "lower than the best so far" rule this replaced
+    ranked = tuple(sorted(scored, key=lambda cm: cm[0]))
+    return SearchOutcome(ranked[0][1], ranked[0][1] is not plain, complete, ranked)
 
 
 def gap_score(grid_map: MultiResolutionMap, pose: np.ndarray, points_base: np.ndarray,

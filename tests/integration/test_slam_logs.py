@@ -187,6 +187,26 @@ def test_every_8_on_a_slice_of_mit_csail_holds_with_the_gap_search(tmp_path):
 
 
 @needs_data
+def test_every_8_with_deferred_gap_decisions_on_a_slice_of_mit_csail(tmp_path):
+    """``--set gap_defer=1`` (docs/slam.md, "A way back from a wrong match") on the same
+    slice: the forks are summarised, the trajectory has one pose a kept scan, the relation
+    error stays under 0.1 m (measured 0.0664, as without it); scan only, so ``--odometry``
+    is refused."""
+    traj = tmp_path / "traj.txt"
+    rc, stdout = _run_cli(DATA / "mit-csail.clf", tmp_path, "--limit", "400", "--every", "8",
+                          "--relations", str(DATA / "mit-csail.relations"), "--out", str(traj),
+                          "--set", "gap_defer=1")
+    assert rc == 0
+    deferred, last = stdout.strip().splitlines()[-2:]
+    assert deferred.startswith("deferred gap decisions: ") and " forks (" in deferred
+    assert np.loadtxt(traj).shape == (50, 4)
+    assert last.startswith("translation") and float(last.split()[1]) < 0.1
+    with pytest.raises(SystemExit, match="scan only"):
+        _run_cli(DATA / "mit-csail.clf", tmp_path, "--limit", "40", "--every", "8",
+                 "--odometry", "--set", "gap_defer=1")
+
+
+@needs_data
 def test_every_k_on_exp2_keeps_the_path_length():
     from controller.slam import SlamConfig
 
