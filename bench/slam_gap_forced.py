@@ -14,7 +14,11 @@ miss when the forced pose scores better than it by the gap search's own rule
 (``recovery.gap_score`` on the map before the scan: the search did not offer it), else a
 *decision* miss (the rule itself prefers the wrong pose). Printed: the searches, the wrong
 ones and their scans, the misses of each kind, and the CPU time of a gap search (median /
-max, ms).
+max, ms). For the deferred decision (``controller/slam/deferred.py``): each search's
+*margin*, the ``gap_score`` of its best distinct runner-up (beyond the plain match's reach of
+the best) less the best's, as quantiles over all searches and, for each wrong one, with the
+rank (0 = best) of the first hypothesis the search scored that is right (``right_rank``,
+−1: none), and how many searches a margin M would fork (``forks_below``).
 
     snake-console slam ../shared/data/slam/mit-csail.clf --out traj.txt
     python -m bench.slam_gap_forced ../shared/data/slam/mit-csail.clf traj.txt --every 8 \\
@@ -34,12 +38,43 @@ import numpy as np
 from console.commands.settings import parse_settings
 from console.commands.slam import FORMAT_DEFAULTS
 from controller.slam import SlamConfig, SlamProcessor, compose, relative
+from controller.slam.deferred import DeferredGapSlam, distinct_runners_up
 from controller.slam.logs import read_carmen
 from controller.slam.matcher import coarse_to_fine
 from controller.slam.recovery import gap_score
 
 WRONG_XY = 0.3     # m
 WRONG_THETA = 0.15  # rad
+MARGINS = (25.0, 50.0, 100.0, 200.0, 400.0, 800.0)  # gap_score units: how many searches would fork
+
+
+def _is_wrong(truth: np.ndarray, pose: np.ndarray) -> bool:
+    e = relative(truth, pose)
+    return bool(np.hypot(e[0], e[1]) > WRONG_XY or abs(e[2]) > WRONG_THETA)
+
+
+def _margin(proc, pending) -> float:
+    """The best distinct runner-up's ``gap_score`` less the best's (inf: none)."""
+    alt = distinct_runners_up(pending.ranked, np.inf, *proc.reach(pending.points_base), 1)
+    return alt[0][0] - pending.ranked[0][0] if alt else float("inf")
+
+
+def _forks(proc, pending, config: SlamConfig) -> bool:
+    """The deferred decision would fork at this search (``deferred.py``)."""
+    return bool(pending.gap and distinct_runners_up(
+        pending.ranked, config.gap_defer_margin, *proc.reach(pending.points_base),
+        config.gap_defer_branches - 1))
+
+
+def _deferred_pose(proc, records, i: int, every: int, n: int) -> np.ndarray:
+    """The pose of scan ``i`` that the deferred decision keeps: from ``proc`` (the forced
+    map before scan ``i``), scan ``i`` and the ``n`` kept scans after it unforced, the best
+    hypothesis's pose of scan ``i`` after them."""
+    slam = DeferredGapSlam.from_processor(proc)
+    scans = [records[j].scan for j in range(i, min(i + (n + 1) * every, len(records)), every)]
+    for scan in scans:
+        slam.update(scan)
+    return slam.best.poses[-len(scans)]
 
 
 def forced_decisions(records, reference: np.ndarray, config: SlamConfig, every: int,
@@ -50,13 +85,21 @@ def forced_decisions(records, reference: np.ndarray, config: SlamConfig, every: 
         raise ValueError(f"reference has {len(reference)} poses for {len(records)} scans")
     forced = SlamProcessor(config)
     wrong, searches, cpu, candidate_miss = [], 0, [], []
+    margins, wrong_detail, n_forks, first_wrong = [], [], 0, []
     for i in range(start, len(records), every):
         free = None
         hint = forced.pose_world if i == start else compose(
             forced.pose_world, relative(reference[i - every], reference[i]))
         if forced.extrapolator.ready:
             free = copy.deepcopy(forced)
-            res = free.update(records[i].scan)
+            pending = free.prepare(records[i].scan)
+            res = free.commit(pending)
+            first = res.pose_world
+            if config.gap_defer and _forks(free, pending, config):
+                pose = _deferred_pose(copy.deepcopy(forced), records, i, every,
+                                      config.gap_defer_scans)
+                res = replace(res, pose_world=pose)
+                n_forks += 1
             if free.n_gap_searches:  # both poses by the gap search's rule, map before the scan
                 pts, _ = forced.scan_points_base(records[i].scan)
                 pred = forced.extrapolator.predict(records[i].scan.timestamp)
@@ -73,14 +116,28 @@ def forced_decisions(records, reference: np.ndarray, config: SlamConfig, every: 
         if free is not None and free.n_gap_searches:
             searches += 1
             cpu.append(free.gap_seconds[-1])
-            e = relative(truth, res.pose_world)
-            if np.hypot(e[0], e[1]) > WRONG_XY or abs(e[2]) > WRONG_THETA:
+            margins.append(_margin(free, pending))
+            if _is_wrong(truth, first):
+                first_wrong.append(i)
+            if _is_wrong(truth, res.pose_world):
                 wrong.append(i)
+                rank = next((k for k, (_, m) in enumerate(pending.ranked)
+                             if not _is_wrong(truth, m.pose_world)), -1)
+                wrong_detail.append({"scan": i, "margin": round(margins[-1], 1),
+                                     "right_rank": rank})
                 if not rule_prefers_wrong:
                     candidate_miss.append(i)
     ms = 1e3 * np.asarray(cpu) if cpu else np.zeros(1)
+    mg = np.asarray(margins) if margins else np.full(1, np.inf)
+    finite = mg[np.isfinite(mg)] if np.isfinite(mg).any() else np.zeros(1)
     return {"searches": searches, "wrong": len(wrong), "wrong_scans": wrong,
-            "candidate_misses": candidate_miss,
+            "candidate_misses": candidate_miss, "wrong_detail": wrong_detail,
+            "margin_quantiles_10_50_90": [round(float(q), 1) for q in
+                                          np.quantile(finite, (0.1, 0.5, 0.9))],
+            "no_runner_up": int(np.sum(~np.isfinite(mg))),
+            "forks_below": {str(m): int(np.sum(mg < m)) for m in MARGINS},
+            **({"forks": n_forks, "first_decision_wrong": first_wrong} if config.gap_defer
+               else {}),
             "gap_cpu_median_ms": round(float(np.median(ms)), 1),
             "gap_cpu_max_ms": round(float(ms.max()), 1)}
 
