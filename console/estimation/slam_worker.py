@@ -192,3 +192,4 @@ class SlamWorkerPose:
         self._proc.join(2.0)
         if self._proc.is_alive():
             self._proc.kill()
+            self._proc.join(2.0)  # reap it: a killed process is alive until the OS says so
