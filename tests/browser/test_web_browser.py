@@ -10,13 +10,16 @@ view on.
 from __future__ import annotations
 
 import io
+import json
 import math
 import os
 import time
 from pathlib import Path
 
 import httpx
+import numpy as np
 from mcap.reader import make_reader
+from PIL import Image
 from playwright.sync_api import expect
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -444,3 +447,43 @@ def test_heartbeat_is_20_hz_with_increasing_seq(make_console, new_page):
     assert 30 <= len(seen) <= 50, len(seen)  # 20 Hz, also while idle (zero command)
     assert all(b > a for a, b in zip(seen, seen[1:], strict=False))
     assert page.evaluate("snakeConsole.errors") == 0
+
+
+def _ink_columns(png: bytes) -> float:
+    """Fraction of an element screenshot's columns that hold text (a pixel far from the
+    row's background, its most common colour)."""
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+    colours, counts = np.unique(img.reshape(-1, 3), axis=0, return_counts=True)
+    background = colours[np.argmax(counts)]
+    ink = np.abs(img - background).sum(axis=2) > 120
+    return float(ink.any(axis=0).mean())
+
+
+def test_the_page_shows_each_devices_status_with_the_masked_self_readings(make_console, new_page,
+                                                                         tmp_path):
+    """The body curled into a U from the start (joints 1-4 at 45°, as in test_self_view): the
+    link sensors read the robot itself, the driver masks it, and the page's devices row says
+    so with the count the backend reports. Looked at in the pixels: the row is drawn, and its
+    text grows as the count does."""
+    field = {"name": "hook", "bounds": [-1.0, -1.0, 1.0, 1.0],
+             "robot": {"head": [0.0, 0.0, math.pi], "phi": [math.pi / 4] * 4 + [0.0] * 4},
+             "obstacles": [], "goal": {"center": [0.5, 0.5], "radius": 0.1},
+             "path": [[0.0, 0.0], [0.5, 0.5]]}
+    path = tmp_path / "hook.json"
+    path.write_text(json.dumps(field))
+    c = make_console(field=str(path))
+    page = new_page(1400, 860)
+    open_console(page, c)
+    row = page.locator("#st-devices")
+    expect(row).to_contain_text("readings of the robot itself masked", timeout=30000)
+    text = row.text_content()
+    served = httpx.get(c.url + "/api/state").json()["health"]["devices"]
+    assert "range sensors: ok; " in text and "laser: ok" in text, text
+    count = int(text.split("range sensors: ok; ")[1].split(" ")[0])
+    assert count >= 2 and served["range_sensors"].startswith("ok; "), (text, served)
+    ink = _ink_columns(row.screenshot())
+    assert ink > 0.3, ink  # the row is drawn: text across most of its width
+    # The count keeps rising while the loop reads (30 Hz): the page follows it.
+    page.wait_for_function(
+        f"() => parseInt(document.querySelector('#st-devices').textContent"
+        f".split('range sensors: ok; ')[1]) > {count}", timeout=30000)

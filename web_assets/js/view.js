@@ -107,6 +107,10 @@ export function renderState(m, page, config) {
     `p99 ${fmt(L.p99_ms, 2)} ms`;
   const h = m.health || {};
   $("st-health").textContent = (h.ok ? "ok" : "FAULT") + (h.message ? ": " + h.message : "");
+  // every device's own status (the backend's Health.devices): servos' torque, the link
+  // sensors' count of readings of the robot itself the driver masked, the wheels' slip
+  $("st-devices").textContent = Object.entries(h.devices || {})
+    .map(([k, v]) => `${k.replace(/_/g, " ")}: ${v}`).join(" · ") || "—";
   $("st-obs").textContent = `${count(m.n_obstacles)} points, scan ${count(m.n_scan)}, ` +
     `map v${m.map_version ?? "—"}`;
   const num = (v) => Number.isInteger(v) ? v : Math.abs(v) >= 1e4 ? v.toExponential(2) : fmt(v, 3);

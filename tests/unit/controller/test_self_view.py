@@ -102,7 +102,7 @@ def test_the_simulator_backend_masks_its_own_body_in_what_it_reads():
     # (what the controller gets, as from the bus backend): none of it, and counted.
     assert counts[False][0] >= 2 and counts[False][1] == 0
     assert counts[True][0] == 0 and counts[True][1] >= 2
-    # In the device status (health.devices, as /api/state serves it; the page shows only
-    # health.ok and its message, so not there).
+    # In the device status (health.devices, as /api/state serves it and the page's devices
+    # row shows it: tests/browser/test_web_browser.py).
     assert counts[False][2] == "ok"
     assert counts[True][2] == f"ok; {int(counts[True][1])} readings of the robot itself masked"
