@@ -45,7 +45,8 @@ MESSAGES = {
     Status.JOINT_SPEED_LIMIT: "joint speed limit: the whole command was scaled down",
     Status.JOINT_ANGLE_LIMIT: "joint angle limit: a joint is held at its limit and the others carry the motion "
                               "(or, when they cannot, the command was scaled to keep it in range)",
-    Status.NO_FEASIBLE_MODE: "no candidate mode is statically stable and non-singular: kept the current mode",
+    Status.NO_FEASIBLE_MODE: "no candidate mode is feasible (statically stable, non-singular, able to carry "
+                             "the head within the joint limits): kept the current mode",
     Status.STALE_COMMAND: f"operator command is stale (> {COMMAND_TIMEOUT:g} s) or the control socket closed: stopped",
     Status.E_STOP: "E-stop latched: stopped until the operator clears it",
     Status.BAD_INPUT: "invalid sensor or state data (NaN/inf): stopped",
