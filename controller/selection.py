@@ -26,7 +26,7 @@ command down). Rejecting every candidate whose pure law (3) would pass a limit, 
 rule reads, left the controller in a mode it could not drive while other modes could: on a
 generated rubble field (``rubble-107``) joint 8 reached −π/2 at 38 s, every candidate was
 rejected at every t_k after it, the current mode stayed, and the head stood still for 160 s
-under a command of 0.04 m/s (docs/body.md).
+under a command of 0.04 m/s (docs/controller.md, "Mode selection").
 
 :func:`select_mode` runs all candidates at once as one batch; :func:`select_mode_reference`
 is the plain per-mode loop (explicit pseudo-inverse, scipy ConvexHull) that the tests and
@@ -149,8 +149,8 @@ def select_mode(q: np.ndarray, cmd: tuple[float, float], current: frozenset[int]
             break
         w_dot_d = head_velocity_desired(Q[:, 2], cmd[0], cmd[1])
         u = joint_velocity(geom.A, geom.B, g_j, w_dot_d, terms.eta, params.alpha)
-        u, carried = _hold_at_limits(u, Q[:, 3:], geom.A, geom.B, g_j, w_dot_d, terms.eta,
-                                     params.alpha, h, robot.yaw_limit, reason == 0)
+        u, carried = _hold_passing(u, Q[:, 3:], geom.A, geom.B, g_j, w_dot_d, terms.eta,
+                                   params.alpha, h, robot.yaw_limit, reason == 0)
         reason[(reason == 0) & ~carried] = 4
         live = (reason == 0)[:, None]  # rejected candidates stop moving
         Q = Q + np.where(live, h * np.concatenate([w_dot_d, u], axis=1), 0.0)
@@ -166,9 +166,10 @@ def _passing(phi: np.ndarray, u: np.ndarray, h: float, limit: float) -> np.ndarr
     return (np.abs(nxt) > limit) & (np.abs(nxt) > np.abs(phi))
 
 
-def _hold_at_limits(u, phi, A, B, g, w_dot_d, eta, alpha: float, h: float, limit: float,
+def _hold_passing(u, phi, A, B, g, w_dot_d, eta, alpha: float, h: float, limit: float,
                     live: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The prediction's law at the yaw limit, batched over M candidates (module docstring):
+    """The prediction's form of the tick's ``controller.step._hold_at_limits``, batched over M
+    candidates (module docstring):
     u (M, n−1) of eq. (3) with every joint that a step h would move past ``limit`` held, until
     no other joint passes. Returns the law and (M,) whether it carries the head's motion
     (False: the free joints cannot; the executed law would scale the command down)."""
@@ -187,9 +188,9 @@ def _hold_at_limits(u, phi, A, B, g, w_dot_d, eta, alpha: float, h: float, limit
     return u, carried
 
 
-def _hold_at_limits_reference(u, qh, A_t, B_t, eta, w_dot_d, alpha: float, h: float,
+def _hold_passing_reference(u, qh, A_t, B_t, eta, w_dot_d, alpha: float, h: float,
                               limit: float) -> np.ndarray | None:
-    """:func:`_hold_at_limits` for one candidate with the explicit pseudo-inverse (Ã, B̃ the
+    """:func:`_hold_passing` for one candidate with the explicit pseudo-inverse (Ã, B̃ the
     grounded rows); None when the free joints cannot carry the head."""
     held = np.zeros(len(u), dtype=bool)
     for _ in range(len(u)):
@@ -273,8 +274,8 @@ def select_mode_reference(q, cmd, current, modes, obstacles, robot, params) -> S
             eta = evaluate(qh, g, obstacles, params, robot.l).eta
             w_dot_d = head_velocity_desired(qh[2], cmd[0], cmd[1])
             u = joint_velocity_pinv(A_t, B_t, w_dot_d, eta, params.alpha)
-            u = _hold_at_limits_reference(u, qh, A_t, B_t, eta, w_dot_d, params.alpha, h,
-                                          robot.yaw_limit)
+            u = _hold_passing_reference(u, qh, A_t, B_t, eta, w_dot_d, params.alpha, h,
+                                        robot.yaw_limit)
             if u is None:
                 why = JOINT_LIMIT
                 break

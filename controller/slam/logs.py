@@ -17,7 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .processor import LaserScan, wrap_angle
+from ..kinematics import wrap_angle
+from .processor import LaserScan
 
 
 @dataclass(frozen=True)

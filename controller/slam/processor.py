@@ -38,7 +38,7 @@ from .scan import BeamStats, LaserScan, valid_beams
 from .se2 import compose
 
 __all__ = ["BeamStats", "Degeneracy", "LaserScan", "PendingScan", "SlamProcessor", "SlamResult",
-           "valid_beams", "wrap_angle"]
+           "valid_beams"]
 
 
 @dataclass(frozen=True)
