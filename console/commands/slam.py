@@ -108,7 +108,8 @@ def make_loop_closer(config, loop_config):
     from controller.slam.loop_closure import LoopCloser
 
     return LoopCloser(loop_config, config.laser_pose_base,
-                      LogOddsRules(config.p_free, config.p_occ))
+                      LogOddsRules(config.p_free, config.p_occ, config.logodds_max,
+                                   config.logodds_min))
 
 
 def run(records, config, use_odometry: bool, progress=None, loop=None):

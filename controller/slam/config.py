@@ -17,6 +17,10 @@ class SlamConfig:
     laser_max_dist : longer beams are dropped, m (hector 30); the scan's range_max also applies.
     laser_pose_base : (x m, y m, θ rad) of the laser in the base frame.
     p_free, p_occ : cell update probabilities (docs/design.md §5: 0.4 / 0.9).
+    logodds_max, logodds_min : the cells' log-odds bounds (hector: a hit is added while below
+        50; −50 keeps ``exp`` finite). Near bounds (OctoMap's clamping, 3.5 / −2) let the map
+        follow a scene that changes: a cell a box has left is free again after
+        (max − 0) / |logit(p_free)| beams through it, not 122.
     coarse_steps, fine_steps : Gauss–Newton steps per coarse level / on the finest level
         (hector uses 1 + 3 and 1 + 5 fixed steps; ours stop early when converged).
     search_half_width, search_step : heading search before matching, rad (0 = off).
@@ -123,6 +127,8 @@ class SlamConfig:
     laser_pose_base: tuple[float, float, float] = (0.0, 0.0, 0.0)
     p_free: float = 0.4
     p_occ: float = 0.9
+    logodds_max: float = 50.0
+    logodds_min: float = -50.0
     coarse_steps: int = 10
     fine_steps: int = 10
     search_half_width: float = 0.0

@@ -118,7 +118,8 @@ class SlamProcessor:
     def __post_init__(self) -> None:
         cfg = self.config
         self.map = MultiResolutionMap(cfg.resolution, cfg.size, cfg.levels, cfg.center_world,
-                                      LogOddsRules(p_free=cfg.p_free, p_occ=cfg.p_occ))
+                                      LogOddsRules(p_free=cfg.p_free, p_occ=cfg.p_occ,
+                                                   l_max=cfg.logodds_max, l_min=cfg.logodds_min))
         self.pose_world = np.asarray(self.initial_pose_world, dtype=float).copy()
         self._last_update_pose: np.ndarray | None = None
         self.stats = BeamStats()
