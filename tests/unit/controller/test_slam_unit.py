@@ -87,6 +87,30 @@ def test_hit_saturates_at_l_max():
     assert 5.0 <= g.logodds[1, 6] < 5.0 + g.rules.l_occ
 
 
+def test_log_odds_bounds_from_the_config_set_how_fast_a_cell_a_box_left_clears():
+    """A cell hit 30 times, then passed through: with hector's bounds (50) it stays occupied
+    after 60 passes; with OctoMap's clamping (3.5 / -2) it is free after 10."""
+    def passes_to_free(config):
+        proc = SlamProcessor(config)
+        level = proc.map.levels[0]
+        for _ in range(30):   # the box's face, 1 m ahead of the laser
+            level.update_by_scan(level.world_to_cell(np.zeros((1, 2)))[0],
+                                 level.world_to_cell(np.array([[1.0, 0.0]])))
+        cell = np.floor(level.world_to_cell(np.array([[1.0, 0.0]]))[0] + 0.5).astype(int)
+        for n in range(1, 61):   # the box gone: the beams pass through to a wall at 1.5 m
+            level.update_by_scan(level.world_to_cell(np.zeros((1, 2)))[0],
+                                 level.world_to_cell(np.array([[1.5, 0.0]])))
+            if level.prob[cell[1], cell[0]] < 0.5:
+                return n
+        return None
+
+    assert passes_to_free(SlamConfig(size=128)) is None
+    n = passes_to_free(SlamConfig(size=128, logodds_max=3.5, logodds_min=-2.0))
+    rules = LogOddsRules()
+    top = np.ceil(3.5 / rules.l_occ) * rules.l_occ   # hits are added while below 3.5
+    assert n == int(np.floor(top / -rules.l_free)) + 1 == 11
+
+
 def test_ray_cast_skips_beams_leaving_the_grid():
     g = GridLevel(1.0, 10, origin_world=(0.0, 0.0))
     cast = g.update_by_scan(np.array([5.0, 5.0]), np.array([[20.0, 5.0], [8.0, 5.0]]))
