@@ -38,7 +38,7 @@ from console.schema.state import AutonomyView, LocalCheckView
 from controller.navigation.low_layer import Reading
 from controller.navigation.navigator import Navigator, NavReport
 from controller.navigation.params import NavParams
-from controller.navigation.planning import MapInput, body_points
+from controller.navigation.planning import MapInput, body_points, link_poses
 from controller.robot import RobotParams
 from controller.sensors import sensor_rays_map, sigma_of_range
 from controller.status import Status
@@ -219,7 +219,8 @@ class AutonomySource:
         self._cmd = nav.update(self.loop.sim_time(), w, points, self._map_input(),
                                engaged=engaged, w_follow=follow,
                                body=body_points(last.q, self.loop.robot.l),
-                               reading=self._reading())
+                               reading=self._reading(),
+                               links=link_poses(last.q, self.loop.robot.l))
         rep = nav.report
         if engaged and rep.check is not None and rep.state in ("driving", "blocked"):
             self.verdicts[rep.check.verdict] += 1

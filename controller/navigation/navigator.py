@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from .body_guard import BodyGuard, GuardResult
 from .grid import UNKNOWN_VALUE
 from .local_check import BLOCKED, CheckResult, local_check
 from .low_layer import LowObstacles, Reading
@@ -93,6 +94,8 @@ class NavReport:
     replans: int = 0
     check: CheckResult | None = None
     """The local check's latest choice."""
+    guard: GuardResult | None = None
+    """The body guard's latest verdict (the scale the check's choice was driven at)."""
     frontiers: int | None = None
     """Exploration: frontier clusters in the latest plan (reachable or not)."""
     mapped_area: float | None = None
@@ -129,6 +132,9 @@ class Navigator:
         self._body: np.ndarray | None = None
         self.low = LowObstacles()
         """The link sensors' obstacles the map does not hold (below the laser plane)."""
+        p = self.params
+        self.guard = BodyGuard(half_length, half_width, p.check_margin, p.speed * p.horizon)
+        """Slows the head while a trailing link closes on an obstacle (``body_guard.py``)."""
 
     @property
     def radius(self) -> float:
@@ -196,21 +202,24 @@ class Navigator:
         self._pilot, self._future, self._target = None, None, goal
         self._plan_map_version, self._blocked_since = None, None
         self._stalled_since, self._progress = None, None
+        self.guard.reset()
 
     # -- the step --------------------------------------------------------------------------
     def update(self, t: float, w: np.ndarray, points: np.ndarray, map_input: MapInput | None,
                engaged: bool = True, w_follow: np.ndarray | None = None,
                tree=None, body: np.ndarray | None = None,
                sensed: np.ndarray | None = None,
-               reading: Reading | None = None) -> tuple[float, float]:
+               reading: Reading | None = None,
+               links: np.ndarray | None = None) -> tuple[float, float]:
         """One step at time ``t`` (s): head pose estimate ``w`` (3,), obstacle points (P, 2)
         (map frame), the map when it changed (else None or the same), whether the operator
         lets it drive, the pose the follower steers from (default ``w``), and points along
         the trailing links (:func:`body_points`), which the plans treat as an obstacle, and
         the link sensors' points (K, 2), whose points the map does not explain join
         :attr:`low` (a replan when one comes near the path), and their latest ``reading``,
-        whose cones clear the points of :attr:`low` they see through. Returns (v_t m/s,
-        v_r rad/s)."""
+        whose cones clear the points of :attr:`low` they see through, and the trailing
+        links' poses (L, 3) [x_i, y_i, θ_i], which the body guard keeps off the points
+        (:mod:`.body_guard`; None: no guard). Returns (v_t m/s, v_r rad/s)."""
         rep, p = self.report, self.params
         w = np.asarray(w, float)
         self._body = body
@@ -298,7 +307,14 @@ class Navigator:
         if self._stuck(t, w, res.v_t):
             return 0.0, 0.0
         rep.state, rep.reason, rep.message = DRIVING, None, ""
-        return res.v_t, res.v_r
+        scale = 1.0
+        if links is not None and self.params.body_guard == "on":
+            rep.guard = g = self.guard.update(w, links, points, tree)
+            scale = g.scale
+            if g.link is not None and scale < 1.0:
+                rep.message = (f"slowed to {scale:.0%}: link {g.link} is {g.clearance:.3f} m "
+                               "from an obstacle and closing")
+        return res.v_t * scale, res.v_r * scale
 
     def _stuck(self, t: float, w: np.ndarray, v_t: float) -> bool:
         """Watch that the head follows the forward commands it is given (``stuck_timeout``):
@@ -316,9 +332,13 @@ class Navigator:
         g.last, g.v_t = t, v_t
         if t - g.since >= p.stuck_timeout and g.asked >= 2.0 * p.stuck_distance:
             moved = float(np.linalg.norm(w[:2] - g.xy))
+            guard = self.report.guard
+            why = ("the body does not follow (see the controller's status)"
+                   if guard is None or guard.link is None or guard.scale >= 1.0 else
+                   f"the body guard holds it: link {guard.link} is {guard.clearance:.3f} m from "
+                   "an obstacle, and the redundancy does not move it off")
             self.stop(STUCK, f"the head moved {moved:.3f} m in {t - g.since:.0f} s while asked "
-                      f"for {g.asked:.2f} m: the body does not follow (see the controller's "
-                      "status)")
+                      f"for {g.asked:.2f} m: {why}")
             return True
         return False
 

@@ -141,3 +141,12 @@ def body_points(q: np.ndarray, l: float, step: float = 0.0125) -> np.ndarray:
     e = np.stack([np.cos(theta), np.sin(theta)], axis=1)[1:] * l
     u = np.linspace(-1.0, 1.0, max(2, int(np.ceil(2 * l / step)) + 1))
     return (p[:, None, :] + u[None, :, None] * e[:, None, :]).reshape(-1, 2)
+
+
+def link_poses(q: np.ndarray, l: float) -> np.ndarray:
+    """(n − 1, 3) poses [x_i, y_i, θ_i] (m, rad, map frame) of links 2..n of configuration
+    ``q``: each link's centre and heading, for :mod:`.body_guard`."""
+    from controller.kinematics import link_angles, link_centers
+
+    theta = link_angles(q)
+    return np.column_stack([link_centers(q, l, theta)[1:], theta[1:]])
