@@ -133,7 +133,7 @@ class Navigator:
         self.low = LowObstacles()
         """The link sensors' obstacles the map does not hold (below the laser plane)."""
         p = self.params
-        self.guard = BodyGuard(half_length, half_width, p.check_margin, p.speed * p.horizon)
+        self.guard = BodyGuard(half_length, half_width, p.guard_margin, p.speed * p.horizon)
         """Slows the head while a trailing link closes on an obstacle (``body_guard.py``)."""
 
     @property

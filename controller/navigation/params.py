@@ -95,9 +95,12 @@ class NavParams:
     n_w: int = _param(11, "", 3, 41, label="v_r candidates")
     """Candidate turn rates, evenly from −v_r_max to v_r_max (odd keeps v_r = 0)."""
     body_guard: str = _param("on", "", choices=("on", "off"), label="body guard")
-    """"on": slow the head while a trailing link closes on an obstacle, to its ``check_margin`` at
-    the rate it has been closing over the check's reach (``speed`` · ``horizon``)
-    (controller/navigation/body_guard.py, docs/autonomy.md §2.1)."""
+    """"on": slow the head while a trailing link closes on an obstacle, so that at the rate it
+    has been closing no link comes within ``guard_margin`` over the check's reach (``speed`` ·
+    ``horizon``) (controller/navigation/body_guard.py, docs/autonomy.md §2.1)."""
+    guard_margin: float = _param(0.0, "m", 0.0, 0.2, label="body guard margin")
+    """The clearance a trailing link may close to: 0, contact (the head's ``check_margin``,
+    0.02 m, stopped 16 of the 51 generated fields' runs, docs/autonomy.md §2.1)."""
     blocked_timeout: float = _param(5.0, "s", 0.0, 120.0, label="blocked timeout")
     """Autonomy stops with 'blocked' after the head had no admissible move this long."""
     stuck_timeout: float = _param(10.0, "s", 0.0, 600.0, label="stuck timeout")

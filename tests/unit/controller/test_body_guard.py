@@ -11,7 +11,7 @@ from controller.navigation.navigator import Navigator
 from controller.navigation.params import NavParams
 
 L, W = 0.05, 0.05  # a link's half-length and half-width (m)
-MARGIN, REACH = 0.02, 0.1
+MARGIN, REACH = 0.02, 0.1  # the guard here keeps the check margin (0.02 m)
 
 
 def _train(x_head: float, n: int = 8) -> tuple[np.ndarray, np.ndarray]:
