@@ -112,3 +112,22 @@ def test_the_navigator_drives_the_checked_command_at_the_guards_scale_and_says_w
     assert f"link {guard.link}" in message and "closing" in message
     for v_t, check, guard, _ in drive(NavParams(body_guard="off")):
         assert guard is None and v_t == pytest.approx(check.v_t)
+
+
+def test_a_link_the_redundancy_cannot_move_off_ends_the_task_as_stuck_naming_the_guard():
+    nav = Navigator(L, W, NavParams())
+    nav.start_path(np.array([[0.0, 0.0], [-2.0, 0.0]]), np.array([-2.0, 0.0]), 0.2)
+    t, k = 0.0, 0
+    while nav.report.guard is None or nav.report.guard.scale > 0.0:
+        w, links = _drifting(0.0025 * k)
+        nav.update(t, w, WALL, None, links=links)
+        t, k = t + 0.05, k + 1
+        assert k < 400, "the guard never held the head"
+    w, links = _drifting(0.0025 * k)
+    while nav.report.state != "stopped":  # the head stands and the body does not move
+        v_t, _ = nav.update(t, w, WALL, None, links=links)
+        assert v_t == 0.0
+        t += 0.05
+        assert t < 60.0, "it never stopped"
+    assert nav.report.reason == "stuck"
+    assert "body guard" in nav.report.message and f"link {nav.report.guard.link}" in nav.report.message
