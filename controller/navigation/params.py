@@ -100,7 +100,8 @@ class NavParams:
     ``horizon``) (controller/navigation/body_guard.py, docs/autonomy.md §2.1)."""
     guard_margin: float = _param(0.0, "m", 0.0, 0.2, label="body guard margin")
     """The clearance a trailing link may close to: 0, contact (the head's ``check_margin``,
-    0.02 m, stopped 14 of the 51 generated fields' runs and shipped B and C as `stuck`, docs/autonomy.md §8.14)."""
+    0.02 m, stopped 14 of the 51 generated fields' runs and shipped B and C as ``stuck``,
+    docs/autonomy.md §8.14)."""
     blocked_timeout: float = _param(5.0, "s", 0.0, 120.0, label="blocked timeout")
     """Autonomy stops with 'blocked' after the head had no admissible move this long."""
     stuck_timeout: float = _param(10.0, "s", 0.0, 600.0, label="stuck timeout")
