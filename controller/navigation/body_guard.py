@@ -49,6 +49,9 @@ class GuardResult:
     """That link's clearance c_i (m), or the smallest over the links when none closes."""
     closing: float
     """That link's closing rate k_i (m of clearance per m of head travel)."""
+    yielding: bool = False
+    """The guard stands aside: it held the head for ``hold`` s and the body did not open, so
+    the head drives on for ``reach`` m at the check's command."""
 
 
 def link_clearances(links: np.ndarray, points: np.ndarray, half_length: float,
@@ -78,12 +81,15 @@ class BodyGuard:
     margin : the clearance m_g (m) a link may close to: the head's ``check_margin``
     reach : head travel (m) over which a closing link slows the head: ``speed · horizon``
     window : head travel (m) over which the closing rate is measured
+    hold : after holding the head this long (s) it stands aside for ``reach`` m of travel
+        (0: it never does)
     """
 
     def __init__(self, half_length: float, half_width: float, margin: float, reach: float,
-                 window: float = 0.01):
+                 window: float = 0.01, hold: float = 0.0):
         self.half_length, self.half_width = float(half_length), float(half_width)
         self.margin, self.reach, self.window = float(margin), float(reach), float(window)
+        self.hold = float(hold)
         self.reset()
 
     def reset(self) -> None:
@@ -91,11 +97,13 @@ class BodyGuard:
         self._w: np.ndarray | None = None
         self._ref: tuple[float, np.ndarray] | None = None
         self._k: np.ndarray | None = None
+        self._held_since: float | None = None
+        self._yield_until = -np.inf
 
     def update(self, w: np.ndarray, links: np.ndarray, points: np.ndarray,
-               tree: cKDTree | None = None) -> GuardResult:
-        """One step: head pose ``w`` (3,), the trailing links' poses (L, 3) and the obstacle
-        points (P, 2) (map frame, m)."""
+               tree: cKDTree | None = None, t: float = 0.0) -> GuardResult:
+        """One step at time ``t`` (s): head pose ``w`` (3,), the trailing links' poses (L, 3)
+        and the obstacle points (P, 2) (map frame, m)."""
         w = np.asarray(w, float)
         if self._w is not None:
             self._travel += float(np.hypot(*(w[:2] - self._w[:2]))
@@ -118,7 +126,17 @@ class BodyGuard:
             self._ref = (self._travel, c)
         elif opened.any() or not both.all():
             self._ref = (travel0, np.where(both & ~opened, c0, c))
-        return self._verdict(c)
+        g = self._verdict(c)
+        if self._travel < self._yield_until:
+            return GuardResult(1.0, g.link, g.clearance, g.closing, yielding=True)
+        if g.scale > 0.0:
+            self._held_since = None
+        elif self._held_since is None:
+            self._held_since = t
+        elif self.hold > 0.0 and t - self._held_since >= self.hold:
+            self._held_since, self._yield_until = None, self._travel + self.reach
+            return GuardResult(1.0, g.link, g.clearance, g.closing, yielding=True)
+        return g
 
     def _verdict(self, c: np.ndarray) -> GuardResult:
         k = self._k

@@ -133,7 +133,8 @@ class Navigator:
         self.low = LowObstacles()
         """The link sensors' obstacles the map does not hold (below the laser plane)."""
         p = self.params
-        self.guard = BodyGuard(half_length, half_width, p.guard_margin, p.speed * p.horizon)
+        self.guard = BodyGuard(half_length, half_width, p.guard_margin, p.speed * p.horizon,
+                               hold=p.blocked_timeout)
         """Slows the head while a trailing link closes on an obstacle (``body_guard.py``)."""
 
     @property
@@ -309,9 +310,12 @@ class Navigator:
         rep.state, rep.reason, rep.message = DRIVING, None, ""
         scale = 1.0
         if links is not None and self.params.body_guard == "on":
-            rep.guard = g = self.guard.update(w, links, points, tree)
+            rep.guard = g = self.guard.update(w, links, points, tree, t)
             scale = g.scale
-            if g.link is not None and scale < 1.0:
+            if g.yielding:
+                rep.message = (f"the body guard held the head {p.blocked_timeout:g} s and stands "
+                               f"aside: link {g.link} is {g.clearance:.3f} m from an obstacle")
+            elif g.link is not None and scale < 1.0:
                 rep.message = (f"slowed to {scale:.0%}: link {g.link} is {g.clearance:.3f} m "
                                "from an obstacle and closing")
         return res.v_t * scale, res.v_r * scale
