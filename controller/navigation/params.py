@@ -94,10 +94,13 @@ class NavParams:
     """Candidate speeds, evenly from 0 to ``speed``."""
     n_w: int = _param(11, "", 3, 41, label="v_r candidates")
     """Candidate turn rates, evenly from −v_r_max to v_r_max (odd keeps v_r = 0)."""
-    body_guard: str = _param("on", "", choices=("on", "off"), label="body guard")
+    body_guard: str = _param("off", "", choices=("on", "off"), label="body guard")
     """"on": slow the head while a trailing link closes on an obstacle, so that at the rate it
     has been closing no link comes within ``guard_margin`` over the check's reach (``speed`` ·
-    ``horizon``) (controller/navigation/body_guard.py, docs/autonomy.md §2.1)."""
+    ``horizon``); after holding the head ``blocked_timeout`` s it stands aside for that reach
+    (controller/navigation/body_guard.py, docs/autonomy.md §2.1). Off by default: on the 51
+    generated fields it took every trailing-link contact away and 40 succeeded against 42
+    (§8.14)."""
     guard_margin: float = _param(0.0, "m", 0.0, 0.2, label="body guard margin")
     """The clearance a trailing link may close to: 0, contact (the head's ``check_margin``,
     0.02 m, stopped 14 of the 51 generated fields' runs and shipped B and C as ``stuck``,

@@ -102,7 +102,7 @@ def test_the_navigator_drives_the_checked_command_at_the_guards_scale_and_says_w
             out.append((v_t, nav.report.check, nav.report.guard, nav.report.message))
         return out
 
-    seen = drive(NavParams())
+    seen = drive(NavParams(body_guard="on"))
     assert all(c.verdict == "clear" for _, c, _, _ in seen)
     assert seen[0][0] == pytest.approx(seen[0][1].v_t) and seen[0][2].scale == 1.0
     slowed = [s for s in seen if s[2].scale < 1.0]
@@ -114,8 +114,28 @@ def test_the_navigator_drives_the_checked_command_at_the_guards_scale_and_says_w
         assert guard is None and v_t == pytest.approx(check.v_t)
 
 
-def test_a_link_the_redundancy_cannot_move_off_ends_the_task_as_stuck_naming_the_guard():
-    nav = Navigator(L, W, NavParams())
+def test_a_guard_that_held_the_head_blocked_timeout_stands_aside_for_the_reach():
+    """The body does not open: the guard holds the head for ``hold`` s, then lets it drive
+    ``reach`` m at the check's command (the navigator says so), then guards again."""
+    guard = BodyGuard(L, W, MARGIN, REACH, hold=5.0)
+    t, k = 0.0, 0
+    while guard.update(*_drifting(0.0025 * k), WALL, t=t).scale > 0.0:
+        t, k = t + 0.05, k + 1
+    w, links = _drifting(0.0025 * k)
+    t_held = t
+    while t < t_held + 4.9:
+        t += 0.05
+        assert guard.update(w, links, WALL, t=t).scale == 0.0
+    t += 0.2
+    g = guard.update(w, links, WALL, t=t)
+    assert g.yielding and g.scale == 1.0 and 2 <= g.link <= 9
+    for j in range(1, 60):  # 0.09 m of travel: still aside
+        g = guard.update(*_drifting(0.0025 * k + 0.0015 * j), WALL, t=t + 0.05 * j)
+        assert g.yielding and g.scale == 1.0
+    g = guard.update(*_drifting(0.0025 * k + 0.0015 * 80), WALL, t=t + 4.0)
+    assert not g.yielding and g.scale == 0.0  # past the reach, and closer: held again
+
+    nav = Navigator(L, W, NavParams(body_guard="on"))
     nav.start_path(np.array([[0.0, 0.0], [-2.0, 0.0]]), np.array([-2.0, 0.0]), 0.2)
     t, k = 0.0, 0
     while nav.report.guard is None or nav.report.guard.scale > 0.0:
@@ -124,10 +144,10 @@ def test_a_link_the_redundancy_cannot_move_off_ends_the_task_as_stuck_naming_the
         t, k = t + 0.05, k + 1
         assert k < 400, "the guard never held the head"
     w, links = _drifting(0.0025 * k)
-    while nav.report.state != "stopped":  # the head stands and the body does not move
-        v_t, _ = nav.update(t, w, WALL, None, links=links)
-        assert v_t == 0.0
+    held = 0.0
+    while nav.update(t, w, WALL, None, links=links)[0] == 0.0:
+        held += 0.05
         t += 0.05
-        assert t < 60.0, "it never stopped"
-    assert nav.report.reason == "stuck"
-    assert "body guard" in nav.report.message and f"link {nav.report.guard.link}" in nav.report.message
+        assert held < 6.0, "it never stood aside"
+    assert held == pytest.approx(NavParams().blocked_timeout, abs=0.11)
+    assert "stands aside" in nav.report.message and f"link {nav.report.guard.link}" in nav.report.message
