@@ -20,9 +20,14 @@ the head's command is scaled by
 
 the same distance the head's own check looks ahead (docs/autonomy.md §2). At s = 0 the head
 stands and the redundancy alone moves the body: a link whose clearance opens while the head
-stands has k_i = 0 again, and the head drives on. A link that the redundancy cannot move keeps
-the head standing, and the navigator's ``stuck`` stop ends the task (§3.6): a stop, not a
-contact.
+stands has k_i = 0 again, and the head drives on. A link that the redundancy cannot move would
+keep the head standing for good: after ``hold`` s of holding (the navigator's
+``blocked_timeout``) the guard stands aside for ``reach`` m of travel, then guards again (a
+link passing a bend closes and then opens; one that does not may touch).
+
+Off by default (``[navigation] body_guard``): measured on the generated fields it keeps every
+run's first contact off the trailing links but ends more runs ``blocked`` or ``stuck``
+(docs/autonomy.md §8.14).
 """
 
 from __future__ import annotations

@@ -99,8 +99,8 @@ class NavParams:
     has been closing no link comes within ``guard_margin`` over the check's reach (``speed`` ·
     ``horizon``); after holding the head ``blocked_timeout`` s it stands aside for that reach
     (controller/navigation/body_guard.py, docs/autonomy.md §2.1). Off by default: on the 51
-    generated fields it took every trailing-link contact away and 40 succeeded against 42
-    (§8.14)."""
+    generated fields no run's first contact was a trailing link's with it (2 before), and 40
+    succeeded against 42 (§8.14)."""
     guard_margin: float = _param(0.0, "m", 0.0, 0.2, label="body guard margin")
     """The clearance a trailing link may close to: 0, contact (the head's ``check_margin``,
     0.02 m, stopped 14 of the 51 generated fields' runs and shipped B and C as ``stuck``,
