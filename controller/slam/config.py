@@ -45,6 +45,11 @@ class SlamConfig:
         prior alone (solution remapping, Zhang, Kaess and Singh, ICRA 2016): the scan's
         information there is an artefact (grazing beams, cell discretisation), and weighing it
         against the prior would let it drag the pose (0 = plain information form).
+    consistency_window : with a prior, the scans' relative motion over this many s is tested
+        against the prior's compounded increment (``consistency.py``); a window that fails
+        takes the prior's pose and the scan stays out of the map. 0: off.
+    consistency_chi2 : the test's threshold on d² (χ² with 3 degrees of freedom; 16.27 is
+        its 0.999 quantile).
     restart_from_last : with a predicted guess (motion prior or constant velocity), also start a
         match from the last pose and keep the better fit (guards against odometry glitches:
         stalls, jumps, late headings, and against sudden changes of motion).
@@ -149,6 +154,8 @@ class SlamConfig:
     recovery_candidates: int = 4
     recovery_points: int = 200
     degenerate_ratio: float = 0.0
+    consistency_window: float = 0.0
+    consistency_chi2: float = 16.27
     gap_search: bool = False
     gap_accel: float = 2.0
     gap_angular_accel: float = 6.0

@@ -29,6 +29,7 @@ import numpy as np
 
 from ..kinematics import wrap_angle
 from .config import SlamConfig
+from .consistency import OdometryWindow
 from .extrapolator import PoseExtrapolator, Prediction
 from .grid import LogOddsRules, MultiResolutionMap
 from .matcher import MatchResult, match
@@ -77,6 +78,9 @@ class SlamResult:
     searched: bool = False
     recovered: bool = False
     gap_cost: float | None = None
+    inconsistent: bool = False
+    """The window test (``consistency_window``) replaced the pose by the prior's; the scan
+    stayed out of the map."""
 
 
 @dataclass(frozen=True)
@@ -90,6 +94,7 @@ class PendingScan:
     prior_cov, prior_inv : (3, 3) the motion prior's covariance and its inverse, or None.
     result : the match (the gap search's choice), None on the first scan.
     ranked : the gap search's hypotheses, (``gap_score``, match) lowest first (() without it).
+    delta : (3,) the motion prior's increment since the previous scan, or None.
     """
 
     timestamp: float
@@ -102,6 +107,7 @@ class PendingScan:
     prior_inv: np.ndarray | None
     result: MatchResult | None
     ranked: tuple = ()
+    delta: np.ndarray | None = None
 
 
 @dataclass
@@ -153,6 +159,9 @@ class SlamProcessor:
         """The last scans' end points for the point-to-line refinement (``refine.py``)."""
         self.n_refined = 0
         """Scans whose pose the point-to-line refinement moved."""
+        self.window = (OdometryWindow(cfg.consistency_window, cfg.consistency_chi2)
+                       if cfg.consistency_window > 0 else None)
+        """The window test of the scans against the motion prior (``consistency.py``)."""
 
     def scan_points_base(self, scan: LaserScan) -> tuple[np.ndarray, BeamStats]:
         """Valid end points of a scan in the base frame (m), shape (N, 2), and the beam counts."""
@@ -218,7 +227,8 @@ class SlamProcessor:
                                   rays_origin=self.rays_origin())
                 result, ranked = out.match, out.ranked
         return PendingScan(scan.timestamp, points_base, stats, guess, pred, gap is not None,
-                           prior_cov, prior_inv, result, ranked)
+                           prior_cov, prior_inv, result, ranked,
+                           None if delta_base is None else np.asarray(delta_base, float))
 
     def commit(self, pending: PendingScan, choice: MatchResult | None = None) -> SlamResult:
         """Step 3's fit test and recovery, the refinement, and step 4 for a ``prepare``d scan,
@@ -252,17 +262,23 @@ class SlamProcessor:
                 and pred.covariance is not None:  # before the scan enters the map
             gap_cost = gap_score(self.map, pose, points_base, pred.pose_world, pred.covariance,
                                  cfg.scan_sigma, self.rays_origin(), cfg.recovery_points)
+        inconsistent = False
+        if self.window is not None and result is not None:
+            prior_pose = self.window.test(pending.timestamp, pose, pending.delta,
+                                          pending.prior_cov)
+            if prior_pose is not None:
+                pose, inconsistent = prior_pose, True
         self.extrapolator.add(pending.timestamp, pose)
         self.pose_world = pose
 
         updated = False
-        if self._last_update_pose is None or self._moved_enough(pose):
+        if not inconsistent and (self._last_update_pose is None or self._moved_enough(pose)):
             self.integrate(pose, points_base)
             updated = True
         if self.local_points is not None and (updated or not cfg.refine_keyframes):
             self.local_points.add(pose, points_base)
         self.last = SlamResult(pose.copy(), pending.stats, updated, result, fit, info, cov,
-                               degenerate, searched, recovered, gap_cost)
+                               degenerate, searched, recovered, gap_cost, inconsistent)
         return self.last
 
     def rays_origin(self) -> np.ndarray | None:

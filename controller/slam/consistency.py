@@ -1,0 +1,79 @@
+"""The scan-matched trajectory tested against the motion prior over a window (docs/slam.md,
+"Moving obstacles").
+
+The fusion (``SlamProcessor._fuse``) weighs one scan against one increment of the prior; a
+bias in the scans that is small at every scan (a box's face moving at 2 cm/s, seen far ahead
+through a gap in the one wall in view) passes that test every time and turns the estimate
+by 0.08 rad in 10 s (generated field moving-102). Over a window of ``window`` s the same bias
+is many standard deviations of the prior's compounded increment, while an unbiased match
+stays within a few (shipped field A: the largest d² over 30 s is 3.2 for a 4 s window; on
+moving-102 the median is 14).
+
+:class:`OdometryWindow` keeps, per scan, the committed pose and the prior's increment δ_k
+with its covariance Σ_k (base frame of the previous scan). For the newest scan it compounds
+the increments since the scan ``window`` s back into Δ_prior, Σ_W (first order,
+:func:`controller.odometry.compound_cov`), and compares the scans' own relative motion
+Δ_scan = x_j⁻¹ ⊕ x_k with it: e = Δ_prior⁻¹ ⊕ Δ_scan, d² = eᵀ Σ_W⁻¹ e. Above ``chi2`` (χ²
+with 3 degrees of freedom) the scans disagree with the prior over the window, and the pose
+the prior gives, x_j ⊕ Δ_prior, is the consistent one.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from ..kinematics import wrap_angle
+from ..odometry import compound_cov
+from .se2 import compose, relative
+
+
+class OdometryWindow:
+    """See the module docstring.
+
+    Parameters
+    ----------
+    window : s of scans the test spans
+    chi2 : the d² above which the scans and the prior disagree (16.27: χ²₃ at 0.999)
+    """
+
+    def __init__(self, window: float, chi2: float = 16.27):
+        self.window, self.chi2 = float(window), float(chi2)
+        self._scans: deque[tuple[float, np.ndarray, np.ndarray | None, np.ndarray | None]] = \
+            deque()
+        self.n_failed = 0
+        """Scans whose pose the test replaced."""
+        self.last_d2: float | None = None
+
+    def test(self, t: float, pose: np.ndarray, delta: np.ndarray | None,
+             cov: np.ndarray | None) -> np.ndarray | None:
+        """The scan at ``t`` (s) matched at ``pose`` (3,) with the prior's increment ``delta``
+        (3,) and covariance ``cov`` (3, 3) since the previous scan (None: no prior). Returns
+        the prior's pose when the window fails the test, else None; either way the scan joins
+        the window with the pose it is committed at."""
+        scans = self._scans
+        out = None
+        self.last_d2 = None
+        if delta is not None and cov is not None and scans:
+            while len(scans) > 1 and scans[1][0] <= t - self.window:
+                scans.popleft()
+            first = scans[0]
+            if t - first[0] >= 0.9 * self.window and all(s[2] is not None for s in
+                                                         list(scans)[1:]):
+                d, c = np.zeros(3), np.zeros((3, 3))
+                for _, _, dk, ck in list(scans)[1:] + [(t, pose, delta, cov)]:
+                    c = compound_cov(d, c, dk, ck)
+                    d = compose(d, dk)
+                e = relative(d, relative(first[1], pose))
+                e[2] = wrap_angle(e[2])
+                self.last_d2 = float(e @ np.linalg.solve(c + 1e-12 * np.eye(3), e))
+                if self.last_d2 > self.chi2:
+                    out = compose(first[1], d)
+                    self.n_failed += 1
+        elif delta is None:
+            scans.clear()
+        scans.append((t, np.asarray(pose if out is None else out, float).copy(),
+                      None if delta is None else np.asarray(delta, float),
+                      None if cov is None else np.asarray(cov, float)))
+        return out
