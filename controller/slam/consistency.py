@@ -36,12 +36,17 @@ class OdometryWindow:
     ----------
     window : s of scans the test spans
     chi2 : the d² above which the scans and the prior disagree (16.27: χ²₃ at 0.999)
+
+    The prior's increments are kept compounded from the window's first scan on, P_k with
+    covariance Σ_k (map-aligned), so a test costs the same whatever the window: the increment
+    from scan j to k is P_j⁻¹ ⊕ P_k, and its covariance in frame j, to first order,
+    R_jᵀ (Σ_k − J Σ_j Jᵀ) R_j with J = ∂(P_j ⊕ Δ)/∂P_j.
     """
 
     def __init__(self, window: float, chi2: float = 16.27):
         self.window, self.chi2 = float(window), float(chi2)
-        self._scans: deque[tuple[float, np.ndarray, np.ndarray | None, np.ndarray | None]] = \
-            deque()
+        self._scans: deque[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = deque()
+        """(t, committed pose, P_k, Σ_k) per scan of the window."""
         self.n_failed = 0
         """Scans whose pose the test replaced."""
         self.last_d2: float | None = None
@@ -53,27 +58,32 @@ class OdometryWindow:
         the prior's pose when the window fails the test, else None; either way the scan joins
         the window with the pose it is committed at."""
         scans = self._scans
-        out = None
         self.last_d2 = None
-        if delta is not None and cov is not None and scans:
-            while len(scans) > 1 and scans[1][0] <= t - self.window:
-                scans.popleft()
-            first = scans[0]
-            if t - first[0] >= 0.9 * self.window and all(s[2] is not None for s in
-                                                         list(scans)[1:]):
-                d, c = np.zeros(3), np.zeros((3, 3))
-                for _, _, dk, ck in list(scans)[1:] + [(t, pose, delta, cov)]:
-                    c = compound_cov(d, c, dk, ck)
-                    d = compose(d, dk)
-                e = relative(d, relative(first[1], pose))
-                e[2] = wrap_angle(e[2])
-                self.last_d2 = float(e @ np.linalg.solve(c + 1e-12 * np.eye(3), e))
-                if self.last_d2 > self.chi2:
-                    out = compose(first[1], d)
-                    self.n_failed += 1
-        elif delta is None:
+        if delta is None or cov is None:
             scans.clear()
-        scans.append((t, np.asarray(pose if out is None else out, float).copy(),
-                      None if delta is None else np.asarray(delta, float),
-                      None if cov is None else np.asarray(cov, float)))
+            return None
+        if not scans:
+            scans.append((t, np.asarray(pose, float).copy(), np.zeros(3), np.zeros((3, 3))))
+            return None
+        _, _, p_prev, c_prev = scans[-1]
+        p_k = compose(p_prev, np.asarray(delta, float))
+        c_k = compound_cov(p_prev, c_prev, np.asarray(delta, float), np.asarray(cov, float))
+        while len(scans) > 1 and scans[1][0] <= t - self.window:
+            scans.popleft()
+        t_j, x_j, p_j, c_j = scans[0]
+        out = None
+        if t - t_j >= 0.9 * self.window:
+            d = relative(p_j, p_k)
+            dx, dy = p_k[0] - p_j[0], p_k[1] - p_j[1]
+            jac = np.array([[1.0, 0.0, -dy], [0.0, 1.0, dx], [0.0, 0.0, 1.0]])
+            c, s = np.cos(p_j[2]), np.sin(p_j[2])
+            rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+            c_rel = rot.T @ (c_k - jac @ c_j @ jac.T) @ rot
+            e = relative(d, relative(x_j, pose))
+            e[2] = wrap_angle(e[2])
+            self.last_d2 = float(e @ np.linalg.solve(c_rel + 1e-12 * np.eye(3), e))
+            if self.last_d2 > self.chi2:
+                out = compose(x_j, d)
+                self.n_failed += 1
+        scans.append((t, np.asarray(pose if out is None else out, float).copy(), p_k, c_k))
         return out
