@@ -135,7 +135,9 @@ def slam_status(slam: SlamProcessor, prior: str | None = None, **extra) -> SlamS
                       degenerate=None if deg is None else deg.eigenvalue,
                       degenerate_direction=None if deg is None else
                       [float(v) for v in deg.direction],
-                      searches=slam.n_searches, recovered=slam.n_recovered, **extra)
+                      searches=slam.n_searches, recovered=slam.n_recovered,
+                      inconsistent=None if slam.window is None else slam.window.n_failed,
+                      **extra)
 
 
 class MotionSinceScan:

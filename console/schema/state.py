@@ -153,6 +153,9 @@ class SlamStatus(_Model):
     """Scans on which the correlative recovery search ran (the match failed its fit test)."""
     recovered: int = 0
     """Scans whose pose the recovery search replaced."""
+    inconsistent: int | None = None
+    """Scans whose match failed the window test against the motion prior, and took the
+    prior's pose (``consistency_window``); None when the test is off."""
     loop_closures: int | None = None
     """Loop-closure constraints accepted so far (to submaps well behind the live one); None
     when loop closure is off."""
