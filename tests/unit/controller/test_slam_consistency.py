@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_slam_unit import room_scan
 
-from controller.slam import compose
+from controller.slam import SlamConfig, SlamProcessor, compose
 from controller.slam.consistency import OdometryWindow
 
 RATE, SIGMA = 40.0, 6.3e-4  # scans per s; the prior's σ per scan (m, rad), as in the loop
@@ -60,3 +61,26 @@ def test_a_scan_without_a_prior_empties_the_window():
     _drive(window, 0.0, 2.0)
     assert window.test(2.0, np.zeros(3), None, None) is None
     assert window.test(2.025, np.zeros(3), STEP, COV) is None and window.last_d2 is None
+
+
+def test_in_the_processor_a_failing_window_takes_the_priors_pose_and_keeps_the_scan_out_of_the_map():
+    """A robot standing in a room whose prior claims it turns 0.05 rad/s: the scans, which
+    see it stand, match against the prior's increments, and after the window (1 s) the test
+    fails: the pose is the prior's and the scan does not enter the map."""
+    cfg = SlamConfig(resolution=0.05, size=256, update_distance=0.0, update_angle=0.0,
+                     consistency_window=1.0)
+    start = np.array([-1.0, -0.5, 0.1])
+    proc = SlamProcessor(cfg, initial_pose_world=tuple(start))
+    turn = np.array([0.0, 0.0, 0.05 / RATE])
+    results = []
+    for k in range(80):
+        scan = room_scan(start)
+        scan = type(scan)(scan.ranges, scan.angles, scan.range_max, k / RATE)
+        results.append(proc.update(scan, delta_base=turn, delta_cov=COV))
+    bad = [r for r in results if r.inconsistent]
+    assert bad and proc.window.n_failed == len(bad)
+    assert all(not r.map_updated for r in bad)
+    assert proc.n_map_updates <= len(results) - len(bad)
+    assert not any(r.inconsistent for r in results[: int(0.9 * RATE)])  # the window fills first
+    off = SlamProcessor(SlamConfig(resolution=0.05, size=256), initial_pose_world=tuple(start))
+    assert off.window is None
