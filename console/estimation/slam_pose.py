@@ -55,6 +55,11 @@ SNAKE_SLAM = dict(
     # directions where the scan's information is below a tenth of its largest are taken from
     # the prior alone (a corridor's axis): docs/slam.md, "Fusion".
     degenerate_ratio=0.1,
+    # the scans' motion over the last 4 s tested against the prior's (docs/slam.md, "The window
+    # test against the prior"): a scene that moves (boxes seen through a wall's gaps) biases
+    # each match too little to see, and a window fails; on the 51 generated fields it changed
+    # only the moving ones (moving-102 no longer loses its pose)
+    consistency_window=4.0,
 )
 SLAM_PRIORS = ("odometry", "command", "none")
 """Motion priors of the SLAM in the loop (see the module docstring)."""
