@@ -263,7 +263,9 @@ class SlamProcessor:
             gap_cost = gap_score(self.map, pose, points_base, pred.pose_world, pred.covariance,
                                  cfg.scan_sigma, self.rays_origin(), cfg.recovery_points)
         inconsistent = False
-        if self.window is not None and result is not None:
+        if self.window is not None and recovered:
+            self.window.reset()  # the recovery search replaced a match the prior led astray
+        elif self.window is not None and result is not None:
             prior_pose = self.window.test(pending.timestamp, pose, pending.delta,
                                           pending.prior_cov)
             if prior_pose is not None:

@@ -84,3 +84,12 @@ def test_in_the_processor_a_failing_window_takes_the_priors_pose_and_keeps_the_s
     assert not any(r.inconsistent for r in results[: int(0.9 * RATE)])  # the window fills first
     off = SlamProcessor(SlamConfig(resolution=0.05, size=256), initial_pose_world=tuple(start))
     assert off.window is None
+
+
+def test_a_non_finite_prior_empties_the_window_and_does_not_poison_it():
+    window = OdometryWindow(1.0)
+    _drive(window, 0.0, 2.0)
+    assert window.test(2.0, np.zeros(3), np.array([np.nan, 0.0, 0.0]), COV) is None
+    assert len(window._scans) == 0
+    _drive(window, 0.0, 2.0, seed=1)
+    assert window.last_d2 is not None and np.isfinite(window.last_d2)
